@@ -1,0 +1,366 @@
+"""Scene configuration: objects, placement regions, cameras and workspace, loaded from TOML.
+
+A bad file raises :class:`~tether.errors.ConfigError` whose message starts with the dotted path of
+the offending field (``objects.bowl.mass: must be > 0``), so users can fix their own layouts.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from tether.errors import ConfigError
+
+OBJECT_KINDS = ("pineapple", "round_fruit", "bowl", "basket", "cup", "box")
+ROLES = ("fruit", "container", "distractor")
+TEXTURES = ("noise", "checker", "flat")
+DEFAULT_CONFIG = "default.toml"
+
+
+@dataclass(frozen=True)
+class ObjectConfig:
+    name: str
+    kind: str
+    role: str
+    radius: float
+    height: float
+    mass: float
+    color: tuple[float, float, float]
+    texture: str = "noise"
+    bottom_radius: float = 0.0
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    name: str
+    width: int
+    height: int
+    fovy: float
+    position: tuple[float, float, float]
+    look_at: tuple[float, float, float] | None = None
+    mount: str = "world"  # "world" (static) or "hand" (wrist)
+
+
+@dataclass(frozen=True)
+class Region:
+    x: tuple[float, float]
+    y: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class ShelfConfig:
+    front_x: float
+    depth: float
+    y_range: tuple[float, float]
+    board_heights: tuple[float, float]
+    board_thickness: float
+    color: tuple[float, float, float]
+    texture: str
+
+    @property
+    def middle_z(self) -> float:
+        return self.board_heights[0]
+
+
+@dataclass(frozen=True)
+class TableConfig:
+    center: tuple[float, float]
+    size: tuple[float, float]
+    color: tuple[float, float, float]
+    texture: str
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    control_hz: int
+    physics_substeps: int
+    settle_seconds: float
+    workspace_min: tuple[float, float, float]
+    workspace_max: tuple[float, float, float]
+    table: TableConfig
+    shelf: ShelfConfig
+    regions: dict[str, Region]
+    min_separation: float
+    yaw_range: tuple[float, float]
+    distractors: int
+    objects: dict[str, ObjectConfig]
+    fruit: str
+    container: str
+    variants: dict[str, dict[str, str]]
+    cameras: dict[str, CameraConfig]
+    source: str = field(default="<default>", compare=False)
+
+    @property
+    def timestep(self) -> float:
+        return 1.0 / (self.control_hz * self.physics_substeps)
+
+    @property
+    def static_cameras(self) -> list[str]:
+        return [n for n, c in self.cameras.items() if c.mount == "world"]
+
+    def with_variant(self, variant: str | None) -> SceneConfig:
+        """The same scene with the fruit and/or container swapped as the variant says."""
+        if variant in (None, "", "default"):
+            return self
+        if variant not in self.variants:
+            known = ", ".join(sorted(self.variants)) or "none"
+            raise ConfigError(f"variants.{variant}: unknown variant (known: {known})")
+        swap = self.variants[variant]
+        return replace(
+            self, fruit=swap.get("fruit", self.fruit), container=swap.get("container", self.container)
+        )
+
+    def with_overrides(self, **kwargs: Any) -> SceneConfig:
+        return replace(self, **kwargs)
+
+
+# --- parsing helpers ---------------------------------------------------------------------------
+
+
+def _get(d: dict[str, Any], key: str, path: str, default: Any = ...) -> Any:
+    if key in d:
+        return d[key]
+    if default is ...:
+        raise ConfigError(f"{path}.{key}: missing required field")
+    return default
+
+
+def _num(v: Any, path: str, *, lo: float | None = None, positive: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ConfigError(f"{path}: must be a number, got {v!r}")
+    v = float(v)
+    if positive and v <= 0:
+        raise ConfigError(f"{path}: must be > 0, got {v}")
+    if lo is not None and v < lo:
+        raise ConfigError(f"{path}: must be >= {lo}, got {v}")
+    return v
+
+
+def _int(v: Any, path: str, *, lo: int = 0) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ConfigError(f"{path}: must be an integer, got {v!r}")
+    if v < lo:
+        raise ConfigError(f"{path}: must be >= {lo}, got {v}")
+    return v
+
+
+def _vec(v: Any, n: int, path: str) -> tuple[float, ...]:
+    if not isinstance(v, list | tuple) or len(v) != n:
+        raise ConfigError(f"{path}: must be a list of {n} numbers, got {v!r}")
+    return tuple(_num(x, f"{path}[{i}]") for i, x in enumerate(v))
+
+
+def _range(v: Any, path: str) -> tuple[float, float]:
+    lo, hi = _vec(v, 2, path)
+    if lo > hi:
+        raise ConfigError(f"{path}: lower bound {lo} exceeds upper bound {hi}")
+    return lo, hi
+
+
+def _color(v: Any, path: str) -> tuple[float, float, float]:
+    c = _vec(v, 3, path)
+    if any(x < 0 or x > 1 for x in c):
+        raise ConfigError(f"{path}: colour components must be in [0, 1], got {list(c)}")
+    return c  # type: ignore[return-value]
+
+
+def _choice(v: Any, options: tuple[str, ...], path: str) -> str:
+    if v not in options:
+        raise ConfigError(f"{path}: must be one of {', '.join(options)}; got {v!r}")
+    return str(v)
+
+
+def _table(d: Any, path: str) -> dict[str, Any]:
+    if not isinstance(d, dict):
+        raise ConfigError(f"{path}: must be a table, got {type(d).__name__}")
+    return d
+
+
+def _unknown(d: dict[str, Any], allowed: set[str], path: str) -> None:
+    extra = sorted(set(d) - allowed)
+    if extra:
+        raise ConfigError(f"{path}.{extra[0]}: unknown field (allowed: {', '.join(sorted(allowed))})")
+
+
+def _parse_object(name: str, d: dict[str, Any]) -> ObjectConfig:
+    p = f"objects.{name}"
+    d = _table(d, p)
+    _unknown(
+        d,
+        {"kind", "role", "radius", "height", "mass", "color", "texture", "bottom_radius"},
+        p,
+    )
+    kind = _choice(_get(d, "kind", p), OBJECT_KINDS, f"{p}.kind")
+    radius = _num(_get(d, "radius", p), f"{p}.radius", positive=True)
+    height = _num(_get(d, "height", p), f"{p}.height", positive=True)
+    bottom = _num(d.get("bottom_radius", radius), f"{p}.bottom_radius", positive=True)
+    if kind in ("bowl", "basket", "cup") and bottom > radius:
+        raise ConfigError(f"{p}.bottom_radius: must not exceed radius ({bottom} > {radius})")
+    if radius > 0.3 or height > 0.4:
+        raise ConfigError(f"{p}: radius/height too large for the table world ({radius}, {height})")
+    return ObjectConfig(
+        name=name,
+        kind=kind,
+        role=_choice(_get(d, "role", p), ROLES, f"{p}.role"),
+        radius=radius,
+        height=height,
+        mass=_num(_get(d, "mass", p), f"{p}.mass", positive=True),
+        color=_color(_get(d, "color", p), f"{p}.color"),
+        texture=_choice(d.get("texture", "noise"), TEXTURES, f"{p}.texture"),
+        bottom_radius=bottom,
+    )
+
+
+def _parse_camera(name: str, d: dict[str, Any]) -> CameraConfig:
+    p = f"cameras.{name}"
+    d = _table(d, p)
+    _unknown(d, {"position", "look_at", "fovy", "width", "height", "mount"}, p)
+    mount = _choice(d.get("mount", "world"), ("world", "hand"), f"{p}.mount")
+    width = _int(_get(d, "width", p), f"{p}.width", lo=16)
+    height = _int(_get(d, "height", p), f"{p}.height", lo=16)
+    if width % 2 or height % 2:
+        raise ConfigError(f"{p}: width and height must be even (video encoding), got {width}x{height}")
+    fovy = _num(_get(d, "fovy", p), f"{p}.fovy", positive=True)
+    if fovy >= 170:
+        raise ConfigError(f"{p}.fovy: must be < 170 degrees, got {fovy}")
+    look_at = None
+    if mount == "world":
+        look_at = _vec(_get(d, "look_at", p), 3, f"{p}.look_at")
+    pos = _vec(_get(d, "position", p), 3, f"{p}.position")
+    if look_at is not None and max(abs(a - b) for a, b in zip(pos, look_at, strict=True)) < 1e-6:
+        raise ConfigError(f"{p}.look_at: must differ from position")
+    return CameraConfig(
+        name=name,
+        width=width,
+        height=height,
+        fovy=fovy,
+        position=pos,  # type: ignore[arg-type]
+        look_at=look_at,  # type: ignore[arg-type]
+        mount=mount,
+    )
+
+
+def parse_config(data: dict[str, Any], source: str = "<dict>") -> SceneConfig:
+    """Validate a parsed TOML document and build a :class:`SceneConfig`."""
+    data = _table(data, "<root>")
+    _unknown(
+        data,
+        {"sim", "workspace", "table", "shelf", "placement", "objects", "scene", "variants", "cameras"},
+        "<root>",
+    )
+    sim = _table(_get(data, "sim", "<root>"), "sim")
+    control_hz = _int(_get(sim, "control_hz", "sim"), "sim.control_hz", lo=1)
+    substeps = _int(_get(sim, "physics_substeps", "sim"), "sim.physics_substeps", lo=1)
+    settle = _num(sim.get("settle_seconds", 0.4), "sim.settle_seconds", lo=0.0)
+
+    ws = _table(_get(data, "workspace", "<root>"), "workspace")
+    wmin = _vec(_get(ws, "min", "workspace"), 3, "workspace.min")
+    wmax = _vec(_get(ws, "max", "workspace"), 3, "workspace.max")
+    for i, (a, b) in enumerate(zip(wmin, wmax, strict=True)):
+        if a >= b:
+            raise ConfigError(f"workspace.min[{i}]: must be below workspace.max[{i}] ({a} >= {b})")
+
+    t = _table(_get(data, "table", "<root>"), "table")
+    table = TableConfig(
+        center=_vec(_get(t, "center", "table"), 2, "table.center"),  # type: ignore[arg-type]
+        size=_vec(_get(t, "size", "table"), 2, "table.size"),  # type: ignore[arg-type]
+        color=_color(_get(t, "color", "table"), "table.color"),
+        texture=_choice(t.get("texture", "noise"), TEXTURES, "table.texture"),
+    )
+    if min(table.size) <= 0:
+        raise ConfigError(f"table.size: must be positive, got {list(table.size)}")
+
+    s = _table(_get(data, "shelf", "<root>"), "shelf")
+    boards = _range(_get(s, "board_heights", "shelf"), "shelf.board_heights")
+    shelf = ShelfConfig(
+        front_x=_num(_get(s, "front_x", "shelf"), "shelf.front_x"),
+        depth=_num(_get(s, "depth", "shelf"), "shelf.depth", positive=True),
+        y_range=_range(_get(s, "y_range", "shelf"), "shelf.y_range"),
+        board_heights=boards,
+        board_thickness=_num(_get(s, "board_thickness", "shelf"), "shelf.board_thickness", positive=True),
+        color=_color(_get(s, "color", "shelf"), "shelf.color"),
+        texture=_choice(s.get("texture", "noise"), TEXTURES, "shelf.texture"),
+    )
+    if boards[0] <= 0:
+        raise ConfigError(f"shelf.board_heights[0]: must be above the table, got {boards[0]}")
+
+    pl = _table(_get(data, "placement", "<root>"), "placement")
+    regs = _table(_get(pl, "regions", "placement"), "placement.regions")
+    regions: dict[str, Region] = {}
+    for rname in ("table", "shelf"):
+        rp = f"placement.regions.{rname}"
+        r = _table(_get(regs, rname, "placement.regions"), rp)
+        regions[rname] = Region(x=_range(_get(r, "x", rp), f"{rp}.x"), y=_range(_get(r, "y", rp), f"{rp}.y"))
+
+    objs = _table(_get(data, "objects", "<root>"), "objects")
+    objects = {name: _parse_object(name, od) for name, od in objs.items()}
+    if not objects:
+        raise ConfigError("objects: at least one object is required")
+
+    sc = _table(_get(data, "scene", "<root>"), "scene")
+    fruit = str(_get(sc, "fruit", "scene"))
+    container = str(_get(sc, "container", "scene"))
+    for key, name, role in (("fruit", fruit, "fruit"), ("container", container, "container")):
+        if name not in objects:
+            raise ConfigError(f"scene.{key}: no object named {name!r} in [objects]")
+        if objects[name].role != role:
+            raise ConfigError(f"scene.{key}: object {name!r} has role {objects[name].role!r}")
+
+    variants: dict[str, dict[str, str]] = {}
+    for vname, vd in _table(data.get("variants", {}), "variants").items():
+        vp = f"variants.{vname}"
+        vd = _table(vd, vp)
+        _unknown(vd, {"fruit", "container"}, vp)
+        for role, obj in vd.items():
+            if obj not in objects:
+                raise ConfigError(f"{vp}.{role}: no object named {obj!r} in [objects]")
+            if objects[obj].role != role:
+                raise ConfigError(f"{vp}.{role}: object {obj!r} has role {objects[obj].role!r}")
+        variants[vname] = dict(vd)
+
+    cams = _table(_get(data, "cameras", "<root>"), "cameras")
+    cameras = {name: _parse_camera(name, cd) for name, cd in cams.items()}
+    static = [n for n, c in cameras.items() if c.mount == "world"]
+    if len(static) < 2:
+        raise ConfigError("cameras: at least two static (mount = 'world') cameras are required")
+
+    return SceneConfig(
+        control_hz=control_hz,
+        physics_substeps=substeps,
+        settle_seconds=settle,
+        workspace_min=wmin,  # type: ignore[arg-type]
+        workspace_max=wmax,  # type: ignore[arg-type]
+        table=table,
+        shelf=shelf,
+        regions=regions,
+        min_separation=_num(pl.get("min_separation", 0.02), "placement.min_separation", lo=0.0),
+        yaw_range=_range(pl.get("yaw_range", [-180.0, 180.0]), "placement.yaw_range"),
+        distractors=_int(pl.get("distractors", 0), "placement.distractors"),
+        objects=objects,
+        fruit=fruit,
+        container=container,
+        variants=variants,
+        cameras=cameras,
+        source=source,
+    )
+
+
+def load_config(path: str | Path | None = None) -> SceneConfig:
+    """Load a scene config from a TOML file, or the packaged default when ``path`` is None."""
+    if path is None:
+        text = resources.files("tether.sim.configs").joinpath(DEFAULT_CONFIG).read_text()
+        source = f"<tether>/{DEFAULT_CONFIG}"
+    else:
+        p = Path(path)
+        if not p.is_file():
+            raise ConfigError(f"config file not found: {p}")
+        text = p.read_text()
+        source = str(p)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
+    return parse_config(data, source)

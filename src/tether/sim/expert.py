@@ -1,0 +1,338 @@
+"""A scripted expert that demonstrates the six play tasks with human-like variety.
+
+The expert reads the initial scene from the simulator (it is privileged, like a teleoperator who
+can see), lays out task keyframes (pre-grasp, grasp, lift, carry, place, release, retreat) and
+turns them into a 15 Hz TCP trajectory. Each demo draws its own approach distance and height,
+grasp offset and yaw, carry height, speed and small waypoint noise, so no two demos are alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation, Slerp
+
+from tether.sim.layout import footprint, sample_free_xy
+from tether.sim.scene import WALL_THICKNESS
+from tether.sim.tasks import get_task
+from tether.sim.world import SimWorld
+
+OPEN, CLOSED = 0.0, 1.0
+
+
+def orientation(yaw: float, pitch: float, roll: float = 0.0) -> NDArray[np.float64]:
+    """wxyz quaternion of R_z(yaw) R_y(pitch) R_z(roll). pitch=π points the fingers down."""
+    x, y, z, w = Rotation.from_euler("ZYZ", [yaw, pitch, roll]).as_quat()
+    return np.array([w, x, y, z])
+
+
+def top_down(yaw: float) -> NDArray[np.float64]:
+    return orientation(yaw, np.pi, np.pi)
+
+
+def horizontal(yaw: float, tilt_down: float = 0.0) -> NDArray[np.float64]:
+    """Fingers pointing along ``yaw`` in the horizontal plane, tilted down by ``tilt_down``."""
+    return orientation(yaw, np.pi / 2 + tilt_down, 0.0)
+
+
+def approach_axis(quat: NDArray[np.float64]) -> NDArray[np.float64]:
+    w, x, y, z = quat
+    return Rotation.from_quat([x, y, z, w]).as_matrix()[:, 2]
+
+
+@dataclass
+class Keyframe:
+    pos: NDArray[np.float64]
+    quat: NDArray[np.float64]
+    gripper: float
+    hold: float = 0.0  # seconds to stay here after arriving
+
+
+@dataclass
+class ExpertStyle:
+    """The per-demo choices that make demonstrations vary."""
+
+    speed: float  # m/s along straight segments
+    approach: float  # pre-grasp stand-off (m)
+    carry_lift: float  # extra height while carrying (m)
+    grasp_dz: float  # grasp height offset (m)
+    yaw_noise: float  # rad
+    waypoint_noise: float  # m
+    tilt: float  # downward tilt of horizontal grasps (rad)
+
+    @classmethod
+    def sample(cls, rng: np.random.Generator) -> ExpertStyle:
+        return cls(
+            speed=rng.uniform(0.18, 0.30),
+            approach=rng.uniform(0.07, 0.12),
+            carry_lift=rng.uniform(0.0, 0.05),
+            grasp_dz=rng.uniform(-0.006, 0.006),
+            yaw_noise=np.deg2rad(rng.uniform(-8, 8)),
+            waypoint_noise=0.002,
+            tilt=np.deg2rad(rng.uniform(5, 15)),
+        )
+
+
+def _min_jerk(s: NDArray[np.float64]) -> NDArray[np.float64]:
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
+def keyframes_to_actions(
+    start_pos: NDArray, start_quat: NDArray, keys: list[Keyframe], hz: float, speed: float
+) -> NDArray[np.float64]:
+    """Minimum-jerk position moves and slerped orientation between keyframes at ``hz``."""
+    rows: list[NDArray[np.float64]] = []
+    pos, quat, grip = np.asarray(start_pos, float), np.asarray(start_quat, float), OPEN
+    for k in keys:
+        dist = float(np.linalg.norm(k.pos - pos))
+        r0 = Rotation.from_quat(np.r_[quat[1:], quat[0]])
+        r1 = Rotation.from_quat(np.r_[k.quat[1:], k.quat[0]])
+        ang = float((r0.inv() * r1).magnitude())
+        duration = max(dist / speed, ang / 1.2, 0.25)
+        n = max(int(np.ceil(duration * hz)), 1)
+        s = _min_jerk(np.arange(1, n + 1) / n)
+        slerp = Slerp([0.0, 1.0], Rotation.concatenate([r0, r1]))
+        quats = slerp(s).as_quat()
+        for si, qx in zip(s, quats, strict=True):
+            p = pos + si * (k.pos - pos)
+            q = np.r_[qx[3], qx[:3]]
+            rows.append(np.r_[p, q, grip])
+        pos, quat = k.pos.copy(), np.r_[quats[-1][3], quats[-1][:3]]
+        if k.gripper != grip:
+            grip = k.gripper
+        for _ in range(int(round(k.hold * hz))):
+            rows.append(np.r_[pos, quat, grip])
+    # keep quaternion signs continuous
+    out = np.array(rows)
+    for i in range(1, len(out)):
+        if np.dot(out[i, 3:7], out[i - 1, 3:7]) < 0:
+            out[i, 3:7] *= -1
+    return out
+
+
+class ScriptedExpert:
+    """Plans a full demonstration for a task from the current scene."""
+
+    def __init__(self, world: SimWorld, rng: np.random.Generator) -> None:
+        self.world = world
+        self.rng = rng
+
+    def _noise(self, style: ExpertStyle) -> NDArray[np.float64]:
+        return self.rng.normal(0, style.waypoint_noise, 3)
+
+    def plan(self, task_name: str) -> NDArray[np.float64]:
+        task = get_task(task_name)
+        style = ExpertStyle.sample(self.rng)
+        keys = getattr(self, f"_{task.role}_{task.source}_{task.target}")(style)
+        p0, q0 = self.world.tcp_pose()
+        hz = self.world.config.control_hz
+        actions = keyframes_to_actions(p0, q0, keys, hz, style.speed)
+        # settle at the end with the gripper in its final state
+        tail = np.repeat(actions[-1:], int(0.4 * hz), axis=0)
+        return np.vstack([actions, tail])
+
+    # --- shared pieces ----------------------------------------------------------------------
+
+    def _free_spot(self, surface: str, mover: str) -> NDArray[np.float64]:
+        w = self.world
+        others = [n for n in w.object_names if n != mover]
+        occ = [(w.object_pose(n).position, footprint(w, n)) for n in others]
+        region = w.config.regions[surface]
+        xy = sample_free_xy(self.rng, region, footprint(w, mover), occ, 0.03)
+        z = 0.0 if surface == "table" else w.config.shelf.middle_z
+        return np.r_[xy, z]
+
+    def _fruit_grasp_height(self, style: ExpertStyle) -> float:
+        obj = self.world.config.objects[self.world.fruit]
+        body_h = obj.height * (0.78 if obj.kind == "pineapple" else 1.0)
+        return float(np.clip(body_h * 0.6 + style.grasp_dz, 0.012, body_h))
+
+    def _topdown_yaw(self, style: ExpertStyle, base: float | None = None) -> float:
+        y = self.rng.uniform(-np.pi / 3, np.pi / 3) if base is None else base
+        return float(y + style.yaw_noise)
+
+    # --- fruit tasks ------------------------------------------------------------------------
+
+    def _topdown_pick(self, style: ExpertStyle, yaw: float, floor: float) -> list[Keyframe]:
+        w = self.world
+        f = w.object_pose(w.fruit).position
+        q = top_down(yaw)
+        zg = floor + self._fruit_grasp_height(style)
+        hover = max(zg + style.approach + 0.06, 0.16 + floor)
+        return [
+            Keyframe(np.r_[f[:2], hover] + self._noise(style), q, OPEN),
+            Keyframe(np.r_[f[:2], zg], q, OPEN),
+            Keyframe(np.r_[f[:2], zg], q, CLOSED, hold=0.5),
+            Keyframe(np.r_[f[:2], hover + style.carry_lift], q, CLOSED),
+        ]
+
+    def _topdown_place(self, style: ExpertStyle, target: NDArray, yaw: float, drop: float
+                       ) -> list[Keyframe]:
+        q = top_down(yaw)
+        zg = target[2] + self._fruit_grasp_height(style) + drop
+        hover = max(zg + style.approach + 0.04, 0.2)
+        return [
+            Keyframe(np.r_[target[:2], hover + style.carry_lift] + self._noise(style), q, CLOSED),
+            Keyframe(np.r_[target[:2], zg], q, CLOSED),
+            Keyframe(np.r_[target[:2], zg], q, OPEN, hold=0.4),
+            Keyframe(np.r_[target[:2], hover], q, OPEN),
+        ]
+
+    def _horizontal_pick(self, style: ExpertStyle, on_shelf: bool) -> list[Keyframe]:
+        w = self.world
+        f = w.object_pose(w.fruit).position
+        tilt = 0.0 if on_shelf else style.tilt
+        yaw = (0.0 if on_shelf else float(np.arctan2(f[1], f[0]))) + style.yaw_noise * 0.5
+        q = horizontal(yaw, tilt)
+        a = approach_axis(q)
+        zg = f[2] + self._fruit_grasp_height(style)
+        grasp = np.r_[f[:2], zg] + a * 0.004
+        pre = grasp - a * (style.approach + 0.04)
+        lift = grasp + np.array([0, 0, 0.02 if on_shelf else 0.10 + style.carry_lift])
+        # turn the hand level away from the shelf, then come in
+        ready = np.array([0.36, 0.5 * pre[1], max(pre[2] + 0.06, 0.22)])
+        keys = [
+            Keyframe(ready, q, OPEN),
+            Keyframe(pre + np.array([0, 0, 0.06]) + self._noise(style), q, OPEN),
+            Keyframe(pre, q, OPEN),
+            Keyframe(grasp, q, OPEN),
+            Keyframe(grasp, q, CLOSED, hold=0.5),
+            Keyframe(lift, q, CLOSED),
+        ]
+        if on_shelf:
+            out = lift.copy()
+            out[0] = w.config.shelf.front_x - 0.10
+            keys.append(Keyframe(out, q, CLOSED))
+        return keys
+
+    def _fruit_table_shelf(self, style: ExpertStyle) -> list[Keyframe]:
+        w = self.world
+        target = self._free_spot("shelf", w.fruit)
+        keys = self._horizontal_pick(style, on_shelf=False)
+        q = horizontal(style.yaw_noise * 0.5, 0.0)
+        zg = target[2] + self._fruit_grasp_height(style) + 0.012
+        carry_z = target[2] + self._fruit_grasp_height(style) + 0.05 + style.carry_lift * 0.5
+        front = w.config.shelf.front_x - 0.10
+        place = np.r_[target[:2], zg]
+        keys += [
+            Keyframe(np.array([front, target[1], carry_z]) + self._noise(style), q, CLOSED),
+            Keyframe(np.r_[target[:2], carry_z], q, CLOSED),
+            Keyframe(place, q, CLOSED),
+            Keyframe(place, q, OPEN, hold=0.4),
+            Keyframe(np.array([front - 0.03, target[1], zg + 0.02]), q, OPEN),
+        ]
+        return keys
+
+    def _fruit_shelf_table(self, style: ExpertStyle) -> list[Keyframe]:
+        target = self._free_spot("table", self.world.fruit)
+        keys = self._horizontal_pick(style, on_shelf=True)
+        q = keys[-1].quat
+        a = approach_axis(q)
+        zg = target[2] + self._fruit_grasp_height(style) + 0.01
+        place = np.r_[target[:2], zg]
+        keys += [
+            Keyframe(place + np.array([0, 0, 0.08 + style.carry_lift]) + self._noise(style), q,
+                     CLOSED),
+            Keyframe(place, q, CLOSED),
+            Keyframe(place, q, OPEN, hold=0.4),
+            Keyframe(place - a * (style.approach + 0.03) + np.array([0, 0, 0.03]), q, OPEN),
+            Keyframe(place - a * (style.approach + 0.03) + np.array([0, 0, 0.15]), q, OPEN),
+        ]
+        return keys
+
+    def _fruit_table_bowl(self, style: ExpertStyle) -> list[Keyframe]:
+        w = self.world
+        yaw = self._topdown_yaw(style)
+        keys = self._topdown_pick(style, yaw, floor=0.0)
+        c = w.object_pose(w.container).position
+        target = np.r_[c[:2] + self.rng.normal(0, 0.004, 2), w.container_floor_z()]
+        return keys + self._topdown_place(style, target, yaw, drop=0.015)
+
+    def _fruit_bowl_table(self, style: ExpertStyle) -> list[Keyframe]:
+        w = self.world
+        f = w.object_pose(w.fruit).position
+        c = w.object_pose(w.container).position
+        off = f[:2] - c[:2]
+        # close the fingers across the offset so neither finger meets the bowl wall
+        base = float(np.arctan2(off[1], off[0])) if np.linalg.norm(off) > 0.003 else None
+        yaw = self._topdown_yaw(style, base)
+        yaw = float((yaw + np.pi / 2) % np.pi - np.pi / 2)
+        keys = self._topdown_pick(style, yaw, floor=w.container_floor_z())
+        keys[-1].pos[2] = max(keys[-1].pos[2], 0.20)
+        target = self._free_spot("table", w.fruit)
+        return keys + self._topdown_place(style, target, yaw, drop=0.01)
+
+    # --- container tasks --------------------------------------------------------------------
+
+    def _rim_grasp(self, style: ExpertStyle, centre: NDArray) -> tuple[NDArray, NDArray]:
+        """TCP pose pinching the container's near wall, fingers parallel to the wall."""
+        obj = self.world.config.objects[self.world.container]
+        lean = float(np.arctan2(obj.radius - obj.bottom_radius, obj.height))
+        phi = np.pi + style.yaw_noise * 0.6  # the side facing the robot
+        u = np.array([np.cos(phi), np.sin(phi), 0.0])
+        down = 0.022 + style.grasp_dz * 0.5
+        r_at = obj.radius - down * np.sin(lean) - WALL_THICKNESS / 2
+        z_at = obj.height - down * np.cos(lean)
+        tcp = centre + u * r_at + np.array([0, 0, z_at])
+        q = orientation(phi + np.pi, np.pi - lean, np.pi / 2)
+        return tcp, q
+
+    def _container_move(self, style: ExpertStyle, target: NDArray, into_shelf: bool,
+                        out_of_shelf: bool) -> list[Keyframe]:
+        w = self.world
+        c = w.object_pose(w.container).position
+        grasp, q = self._rim_grasp(style, c)
+        a = approach_axis(q)
+        pre = grasp - a * style.approach
+        rel = grasp - c
+        place_tcp = target + rel + np.array([0, 0, 0.006])
+        board = w.config.shelf.middle_z
+        obj = w.config.objects[w.container]
+        # in front of the shelf, far enough that the held container clears the posts
+        stage_x = w.config.shelf.front_x - 2 * obj.radius - 0.05
+        shelf_z = board + rel[2] + 0.04 + style.carry_lift * 0.3
+        table_z = 0.22 + style.carry_lift
+        lift = grasp + np.array([0, 0, 0.03])
+        if out_of_shelf:
+            # under the top board: come in level, above the rim, then slide down the wall
+            pre = grasp - a * 0.035 + np.array([0, 0, 0.012])
+            keys = [Keyframe(np.r_[stage_x, pre[1], pre[2]] + self._noise(style), q, OPEN)]
+        else:
+            keys = [Keyframe(pre + np.array([0, 0, 0.05]) + self._noise(style), q, OPEN)]
+        keys += [
+            Keyframe(pre, q, OPEN),
+            Keyframe(grasp, q, OPEN),
+            Keyframe(grasp, q, CLOSED, hold=0.5),
+            Keyframe(lift, q, CLOSED),
+        ]
+        if out_of_shelf:
+            keys.append(Keyframe(np.r_[stage_x, lift[1], lift[2]], q, CLOSED))
+        if into_shelf:
+            keys += [
+                Keyframe(np.r_[stage_x, place_tcp[1], shelf_z] + self._noise(style), q, CLOSED),
+                Keyframe(np.r_[place_tcp[:2], shelf_z], q, CLOSED),
+            ]
+        else:
+            keys.append(
+                Keyframe(np.r_[place_tcp[:2], table_z] + self._noise(style), q, CLOSED)
+            )
+        keys += [
+            Keyframe(place_tcp, q, CLOSED),
+            Keyframe(place_tcp, q, OPEN, hold=0.4),
+            Keyframe(place_tcp - a * (style.approach + 0.02), q, OPEN),
+        ]
+        if into_shelf:
+            keys.append(Keyframe(np.r_[stage_x, keys[-1].pos[1], keys[-1].pos[2]], q, OPEN))
+        else:
+            keys.append(Keyframe(keys[-1].pos + np.array([0, 0, 0.08]), q, OPEN))
+        return keys
+
+    def _container_table_shelf(self, style: ExpertStyle) -> list[Keyframe]:
+        target = self._free_spot("shelf", self.world.container)
+        return self._container_move(style, target, into_shelf=True, out_of_shelf=False)
+
+    def _container_shelf_table(self, style: ExpertStyle) -> list[Keyframe]:
+        target = self._free_spot("table", self.world.container)
+        return self._container_move(style, target, into_shelf=False, out_of_shelf=True)

@@ -1,0 +1,72 @@
+"""Seeded scene randomisation: where each object starts, given which task is to be attempted."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tether.errors import SimError
+from tether.sim.config import Region
+from tether.sim.scene import BOTTOM_THICKNESS
+from tether.sim.tasks import get_task
+from tether.sim.world import SimWorld
+
+Placements = dict[str, tuple[np.ndarray, float]]
+
+
+def footprint(world: SimWorld, name: str) -> float:
+    return float(world.config.objects[name].radius)
+
+
+def sample_free_xy(
+    rng: np.random.Generator,
+    region: Region,
+    radius: float,
+    occupied: list[tuple[np.ndarray, float]],
+    separation: float,
+    tries: int = 200,
+) -> np.ndarray:
+    """A uniform point in the region at least ``radius + r + separation`` from every occupant."""
+    for _ in range(tries):
+        xy = np.array([rng.uniform(*region.x), rng.uniform(*region.y)])
+        if all(np.linalg.norm(xy - c[:2]) >= radius + r + separation for c, r in occupied):
+            return xy
+    raise SimError("could not place an object without overlap; enlarge the placement regions")
+
+
+def sample_layout(world: SimWorld, rng: np.random.Generator, task: str | None = None) -> Placements:
+    """Object placements satisfying ``task``'s precondition (or any valid play state)."""
+    cfg = world.config
+    fruit, cont = world.fruit, world.container
+    if task is None:
+        fruit_loc = rng.choice(["table", "shelf", "bowl"])
+        cont_loc = "table" if fruit_loc == "bowl" else rng.choice(["table", "shelf"])
+    else:
+        t = get_task(task)
+        if t.role == "fruit":
+            fruit_loc = t.source
+            cont_loc = "table" if t.source == "bowl" or t.target == "bowl" else rng.choice(
+                ["table", "shelf"]
+            )
+        else:
+            cont_loc = t.source
+            fruit_loc = rng.choice(["table", "shelf"])
+    yaw = lambda: float(np.deg2rad(rng.uniform(*cfg.yaw_range)))  # noqa: E731
+    out: Placements = {}
+    occupied: list[tuple[np.ndarray, float]] = []
+    sep = cfg.min_separation
+    surface_z = {"table": 0.0, "shelf": cfg.shelf.middle_z}
+    xy = sample_free_xy(rng, cfg.regions[cont_loc], footprint(world, cont), occupied, sep)
+    out[cont] = (np.r_[xy, surface_z[cont_loc]], yaw())
+    occupied.append((out[cont][0], footprint(world, cont)))
+    if fruit_loc == "bowl":
+        off = rng.uniform(-0.008, 0.008, 2)
+        out[fruit] = (np.r_[xy + off, BOTTOM_THICKNESS], yaw())
+    else:
+        fxy = sample_free_xy(rng, cfg.regions[fruit_loc], footprint(world, fruit), occupied, sep)
+        out[fruit] = (np.r_[fxy, surface_z[fruit_loc]], yaw())
+        occupied.append((out[fruit][0], footprint(world, fruit)))
+    for name in world.distractor_names:
+        dxy = sample_free_xy(rng, cfg.regions["table"], footprint(world, name), occupied, sep)
+        out[name] = (np.r_[dxy, 0.0], yaw())
+        occupied.append((out[name][0], footprint(world, name)))
+    return out

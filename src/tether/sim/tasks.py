@@ -1,0 +1,219 @@
+"""The six play tasks, their instructions, and predicates computed from simulator state.
+
+A task ``OBJ-FROM-TO`` moves the fruit or the container between table, shelf and bowl. Success
+means the object ended where it should, is released and at rest, and every other object kept
+its place (same location class, moved less than ``DISTURB_TOLERANCE``). The queries here read the
+simulator only; they are the ground truth that evaluators are scored against.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tether.errors import SimError
+from tether.sim.world import ObjectPose, SimWorld
+
+DISTURB_TOLERANCE = 0.05  # m an uninvolved object may be nudged
+UPRIGHT_COS = np.cos(np.deg2rad(25.0))
+FELL_Z = -0.05
+
+
+@dataclass(frozen=True)
+class Task:
+    name: str
+    role: str  # "fruit" or "container": which scene object the task moves
+    source: str  # table | shelf | bowl
+    target: str
+    instruction: str
+
+
+TASKS: dict[str, Task] = {
+    t.name: t
+    for t in (
+        Task("pineapple-table-shelf", "fruit", "table", "shelf",
+             "pick up the pineapple from the table and place it on the shelf"),
+        Task("pineapple-shelf-table", "fruit", "shelf", "table",
+             "pick up the pineapple from the shelf and place it on the table"),
+        Task("pineapple-table-bowl", "fruit", "table", "bowl",
+             "pick up the pineapple from the table and place it in the bowl"),
+        Task("pineapple-bowl-table", "fruit", "bowl", "table",
+             "pick up the pineapple from the bowl and place it on the table"),
+        Task("bowl-table-shelf", "container", "table", "shelf",
+             "pick up the bowl from the table and place it on the shelf"),
+        Task("bowl-shelf-table", "container", "shelf", "table",
+             "pick up the bowl from the shelf and place it on the table"),
+    )
+}
+TASK_NAMES = tuple(TASKS)
+
+
+def get_task(name: str) -> Task:
+    if name not in TASKS:
+        raise SimError(f"unknown task {name!r}; known tasks: {', '.join(TASK_NAMES)}")
+    return TASKS[name]
+
+
+def instruction(task: str, world: SimWorld | None = None) -> str:
+    """The instruction, with the variant's object names when a variant swapped them."""
+    text = get_task(task).instruction
+    if world is not None:
+        text = text.replace("pineapple", world.fruit).replace("bowl", world.container)
+    return text
+
+
+# --- scene-state queries ----------------------------------------------------------------------
+
+
+def is_upright(pose: ObjectPose) -> bool:
+    return bool(pose.up[2] > UPRIGHT_COS)
+
+
+def in_container(world: SimWorld, fruit_pose: ObjectPose | None = None) -> bool:
+    f = fruit_pose or world.object_pose(world.fruit)
+    c = world.object_pose(world.container)
+    cfg = world.config.objects[world.container]
+    horiz = np.linalg.norm(f.position[:2] - c.position[:2])
+    dz = f.position[2] - c.position[2]
+    return bool(horiz < cfg.radius * 0.9 and -0.01 < dz < cfg.height + 0.02)
+
+
+def on_shelf(world: SimWorld, pose: ObjectPose) -> bool:
+    s = world.config.shelf
+    x, y, z = pose.position
+    inside = s.front_x < x < s.front_x + s.depth and s.y_range[0] < y < s.y_range[1]
+    return bool(inside and abs(z - s.middle_z) < 0.03)
+
+
+def on_table(world: SimWorld, pose: ObjectPose) -> bool:
+    t = world.config.table
+    x, y, z = pose.position
+    inside = abs(x - t.center[0]) < t.size[0] / 2 and abs(y - t.center[1]) < t.size[1] / 2
+    return bool(inside and abs(z) < 0.03)
+
+
+def fell_off(world: SimWorld, name: str) -> bool:
+    """True when the object is below the table top or outside its footprint."""
+    pose = world.object_pose(name)
+    t = world.config.table
+    x, y, z = pose.position
+    outside = abs(x - t.center[0]) > t.size[0] / 2 or abs(y - t.center[1]) > t.size[1] / 2
+    return bool(z < FELL_Z or outside)
+
+
+def location(world: SimWorld, name: str) -> str:
+    """``table``, ``shelf``, ``bowl`` (fruit in the container), ``gripper``, ``fallen`` or ``other``."""
+    pose = world.object_pose(name)
+    if fell_off(world, name):
+        return "fallen"
+    if name == world.fruit and in_container(world, pose):
+        return "bowl"
+    if world.is_grasped(name) and pose.position[2] > 0.02:
+        return "gripper"
+    if on_shelf(world, pose):
+        return "shelf"
+    if on_table(world, pose):
+        return "table"
+    return "other"
+
+
+@dataclass(frozen=True)
+class SceneState:
+    """A snapshot of what planners and evaluators need to know about the scene."""
+
+    locations: dict[str, str]
+    positions: dict[str, tuple[float, float, float]]
+    upright: dict[str, bool]
+    fallen: dict[str, bool]
+    gripper_closed: bool
+
+    @property
+    def fruit_location(self) -> str:
+        return next(iter(self.locations.values()))
+
+
+def scene_state(world: SimWorld) -> SceneState:
+    poses = world.object_poses()
+    return SceneState(
+        locations={n: location(world, n) for n in poses},
+        positions={n: tuple(float(v) for v in p.position) for n, p in poses.items()},
+        upright={n: is_upright(p) for n, p in poses.items()},
+        fallen={n: fell_off(world, n) for n in poses},
+        gripper_closed=world.gripper_closed,
+    )
+
+
+def needs_intervention(world: SimWorld) -> str | None:
+    """A cause when no task can fix the scene (object fell, container upside down), else None."""
+    for n in world.object_names:
+        if fell_off(world, n):
+            return f"{n} fell off the table"
+    if not is_upright(world.object_pose(world.container)):
+        return f"{world.container} is not upright"
+    if location(world, world.fruit) == "other" and not world.is_grasped(world.fruit):
+        return f"{world.fruit} is stuck outside every task location"
+    return None
+
+
+# --- predicates -------------------------------------------------------------------------------
+
+
+def _mover(world: SimWorld, task: Task) -> str:
+    return world.fruit if task.role == "fruit" else world.container
+
+
+def precondition(world: SimWorld, task_name: str) -> bool:
+    """Whether the task can be attempted from the current scene."""
+    task = get_task(task_name)
+    fruit_loc = location(world, world.fruit)
+    cont_loc = location(world, world.container)
+    if not is_upright(world.object_pose(world.container)):
+        return False
+    if task.role == "fruit":
+        if fruit_loc != task.source:
+            return False
+        if task.target == "bowl":
+            return cont_loc == "table"
+        if task.target == "shelf":
+            return True
+        return True
+    # container tasks: the container must be empty and at the source
+    return cont_loc == task.source and fruit_loc != "bowl"
+
+
+def available_tasks(world: SimWorld) -> list[str]:
+    return [t for t in TASK_NAMES if precondition(world, t)]
+
+
+def evaluate(world: SimWorld, task_name: str, start: dict[str, ObjectPose]) -> tuple[bool, str]:
+    """Task success from the simulator, with the reason when it failed.
+
+    Success: the moved object is at the target, released and at rest (a container also upright),
+    and every other object stayed within ``DISTURB_TOLERANCE`` of where it started.
+    """
+    task = get_task(task_name)
+    mover = _mover(world, task)
+    where = location(world, mover)
+    if where != task.target:
+        return False, f"{mover} ended at {where}, not {task.target}"
+    if world.is_grasped(mover):
+        return False, f"{mover} is still held"
+    if world.object_speed(mover) > 0.05:
+        return False, f"{mover} is still moving"
+    if task.role == "container" and not is_upright(world.object_pose(mover)):
+        return False, f"{mover} is not upright"
+    for name, before in start.items():
+        if name == mover:
+            continue
+        now = world.object_pose(name)
+        moved = float(np.linalg.norm(now.position - before.position))
+        if moved > DISTURB_TOLERANCE:
+            return False, f"{name} was disturbed (moved {moved:.3f} m)"
+        if name == world.container and is_upright(now) != is_upright(before):
+            return False, f"{name} was tipped over"
+    return True, "ok"
+
+
+def success(world: SimWorld, task_name: str, start: dict[str, ObjectPose]) -> bool:
+    return evaluate(world, task_name, start)[0]

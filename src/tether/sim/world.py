@@ -1,0 +1,272 @@
+"""The simulated play world: 15 Hz end-effector control, cameras, calibration and scene state.
+
+``SimWorld`` is what the rest of tether talks to when no real robot is attached. Actions are
+TCP poses (xyz + wxyz quaternion) with a binary gripper command; each ``step`` solves IK once and
+sub-steps the physics ``physics_substeps`` times.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from dataclasses import dataclass  # noqa: E402
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from numpy.typing import NDArray  # noqa: E402
+
+from tether.errors import SimError  # noqa: E402
+from tether.geometry import CameraCalibration, intrinsics_from_fovy  # noqa: E402
+from tether.sim import robot  # noqa: E402
+from tether.sim.config import SceneConfig, load_config  # noqa: E402
+from tether.sim.ik import TcpIK  # noqa: E402
+from tether.sim.scene import BOTTOM_THICKNESS, build_mjcf  # noqa: E402
+
+_MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class ObjectPose:
+    position: NDArray[np.float64]  # base centre, world frame
+    quat: NDArray[np.float64]  # wxyz
+
+    @property
+    def up(self) -> NDArray[np.float64]:
+        w, x, y, z = self.quat
+        return np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+
+    @property
+    def yaw(self) -> float:
+        w, x, y, z = self.quat
+        return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+
+def yaw_quat(yaw: float) -> NDArray[np.float64]:
+    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
+class SimWorld:
+    """MuJoCo world built from a scene config. Not thread-safe; one per process or thread."""
+
+    def __init__(
+        self,
+        config: SceneConfig | None = None,
+        *,
+        variant: str | None = None,
+        render: bool = True,
+        cameras: list[str] | None = None,
+    ) -> None:
+        cfg = (config or load_config()).with_variant(variant)
+        self.config = cfg
+        self.variant = variant or "default"
+        self.distractor_names = [n for n, o in cfg.objects.items() if o.role == "distractor"][
+            : cfg.distractors
+        ]
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(cfg, self.distractor_names))
+        self.data = mujoco.MjData(self.model)
+        self.fruit = cfg.fruit
+        self.container = cfg.container
+        self.object_names = [self.fruit, self.container, *self.distractor_names]
+        self._arm_qadr = [self.model.joint(n).qposadr[0] for n in robot.JOINT_NAMES]
+        self._arm_dadr = [self.model.joint(n).dofadr[0] for n in robot.JOINT_NAMES]
+        self._finger_qadr = [self.model.joint(n).qposadr[0] for n in ("finger_left", "finger_right")]
+        self._obj_qadr = {n: self.model.joint(f"{n}_joint").qposadr[0] for n in self.object_names}
+        self._obj_dadr = {n: self.model.joint(f"{n}_joint").dofadr[0] for n in self.object_names}
+        self._tcp = self.model.site(robot.TCP_SITE).id
+        self.ik = TcpIK()
+        self.camera_names = list(cameras) if cameras is not None else list(cfg.cameras)
+        for c in self.camera_names:
+            if c not in cfg.cameras:
+                raise SimError(f"unknown camera {c!r}; the config has {', '.join(cfg.cameras)}")
+        self._renderers: dict[str, mujoco.Renderer] = {}
+        self.render_enabled = render
+        self.gripper_closed = False
+        self.last_action: NDArray[np.float64] | None = None
+        self.time_steps = 0
+        self.reset_robot()
+        mujoco.mj_forward(self.model, self.data)
+
+    # --- lifecycle ---------------------------------------------------------------------------
+
+    def close(self) -> None:
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()
+
+    def __enter__(self) -> SimWorld:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.config.control_hz
+
+    def reset_robot(self, q: NDArray[np.float64] | None = None) -> None:
+        q = robot.HOME_QPOS if q is None else np.asarray(q, float)
+        self.data.qpos[self._arm_qadr] = q
+        self.data.qvel[self._arm_dadr] = 0.0
+        self.data.qpos[self._finger_qadr] = robot.FINGER_OPEN
+        self.data.ctrl[:7] = q
+        self.data.ctrl[7] = robot.FINGER_OPEN
+        self.gripper_closed = False
+        self.ik.reset(q)
+        self.last_action = None
+
+    def set_object_pose(self, name: str, position, yaw: float = 0.0, quat=None) -> None:
+        if name not in self._obj_qadr:
+            raise SimError(f"unknown object {name!r}; the scene has {', '.join(self.object_names)}")
+        a = self._obj_qadr[name]
+        self.data.qpos[a : a + 3] = position
+        self.data.qpos[a + 3 : a + 7] = yaw_quat(yaw) if quat is None else quat
+        d = self._obj_dadr[name]
+        self.data.qvel[d : d + 6] = 0.0
+
+    def reset(self, placements: dict[str, tuple[NDArray, float]], settle: bool = True) -> None:
+        """Robot home, gripper open, objects at ``{name: (base position, yaw)}``, then settle."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.reset_robot()
+        for name, (pos, yaw) in placements.items():
+            self.set_object_pose(name, pos, yaw)
+        mujoco.mj_forward(self.model, self.data)
+        if settle:
+            for _ in range(int(self.config.settle_seconds * self.config.control_hz)):
+                self._physics()
+        self.time_steps = 0
+
+    # --- control -----------------------------------------------------------------------------
+
+    def _physics(self) -> None:
+        mujoco.mj_step(self.model, self.data, nstep=self.config.physics_substeps)
+
+    def step(self, action: NDArray[np.float64]) -> None:
+        """Apply one 15 Hz action: TCP target (xyz, wxyz) and gripper (≥ 0.5 closes)."""
+        a = np.asarray(action, float)
+        if a.shape != (8,):
+            raise SimError(f"action must have 8 values (xyz, wxyz, gripper), got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise SimError(f"action contains NaN or inf: {a}")
+        q = self.ik.solve(a[:3], a[3:7])
+        self.data.ctrl[:7] = q
+        self.gripper_closed = bool(a[7] >= 0.5)
+        self.data.ctrl[7] = robot.FINGER_SQUEEZE if self.gripper_closed else robot.FINGER_OPEN
+        self._physics()
+        self.last_action = a
+        self.time_steps += 1
+
+    def hold_action(self) -> NDArray[np.float64]:
+        """The action that keeps the robot where it was last told to be."""
+        if self.last_action is not None:
+            return self.last_action.copy()
+        p, q = self.tcp_pose()
+        return np.r_[p, q, float(self.gripper_closed)]
+
+    # --- state -------------------------------------------------------------------------------
+
+    def tcp_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        pos = self.data.site_xpos[self._tcp].copy()
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, self.data.site_xmat[self._tcp])
+        return pos, quat
+
+    def joint_positions(self) -> NDArray[np.float64]:
+        return self.data.qpos[self._arm_qadr].copy()
+
+    def finger_width(self) -> float:
+        return float(self.data.qpos[self._finger_qadr].sum())
+
+    def robot_state(self) -> NDArray[np.float64]:
+        p, q = self.tcp_pose()
+        return np.r_[self.joint_positions(), self.finger_width(), p, q]
+
+    def object_pose(self, name: str) -> ObjectPose:
+        if name not in self._obj_qadr:
+            raise SimError(f"unknown object {name!r}; the scene has {', '.join(self.object_names)}")
+        a = self._obj_qadr[name]
+        return ObjectPose(self.data.qpos[a : a + 3].copy(), self.data.qpos[a + 3 : a + 7].copy())
+
+    def object_poses(self) -> dict[str, ObjectPose]:
+        return {n: self.object_pose(n) for n in self.object_names}
+
+    def object_speed(self, name: str) -> float:
+        d = self._obj_dadr[name]
+        return float(np.linalg.norm(self.data.qvel[d : d + 3]))
+
+    def container_floor_z(self) -> float:
+        return float(self.object_pose(self.container).position[2] + BOTTOM_THICKNESS)
+
+    def contacts_between(self, body_a: str, body_b_prefix: str) -> bool:
+        """Whether any geom of body ``body_a`` touches a body whose name starts with the prefix."""
+        ida = self.model.body(body_a).id
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            b1 = self.model.geom_bodyid[c.geom1]
+            b2 = self.model.geom_bodyid[c.geom2]
+            for x, y in ((b1, b2), (b2, b1)):
+                if x == ida and self.model.body(y).name.startswith(body_b_prefix):
+                    return True
+        return False
+
+    def is_grasped(self, name: str) -> bool:
+        return self.contacts_between(name, "left_finger") and self.contacts_between(
+            name, "right_finger"
+        )
+
+    # --- cameras -----------------------------------------------------------------------------
+
+    def _renderer(self, cam: str) -> mujoco.Renderer:
+        r = self._renderers.get(cam)
+        if r is None:
+            c = self.config.cameras[cam]
+            r = mujoco.Renderer(self.model, c.height, c.width)
+            self._renderers[cam] = r
+        return r
+
+    def render(self, cameras: list[str] | None = None) -> dict[str, NDArray[np.uint8]]:
+        out = {}
+        for cam in cameras or self.camera_names:
+            r = self._renderer(cam)
+            r.update_scene(self.data, camera=cam)
+            out[cam] = r.render().copy()
+        return out
+
+    def render_depth(self, cam: str) -> NDArray[np.float32]:
+        r = self._renderer(cam)
+        r.enable_depth_rendering()
+        try:
+            r.update_scene(self.data, camera=cam)
+            return r.render().copy()
+        finally:
+            r.disable_depth_rendering()
+
+    def render_segmentation(self, cam: str) -> NDArray[np.int32]:
+        """Per-pixel geom ids (-1 for background)."""
+        r = self._renderer(cam)
+        r.enable_segmentation_rendering()
+        try:
+            r.update_scene(self.data, camera=cam)
+            seg = r.render().copy()
+        finally:
+            r.disable_segmentation_rendering()
+        ids = seg[..., 0].astype(np.int32)
+        ids[seg[..., 1] != int(mujoco.mjtObj.mjOBJ_GEOM)] = -1
+        return ids
+
+    def calibration(self, cam: str) -> CameraCalibration:
+        """OpenCV-convention calibration; the wrist camera's pose is its current one."""
+        if cam not in self.config.cameras:
+            raise SimError(f"unknown camera {cam!r}")
+        c = self.config.cameras[cam]
+        cid = self.model.camera(cam).id
+        T = np.eye(4)
+        T[:3, :3] = self.data.cam_xmat[cid].reshape(3, 3) @ _MJ_TO_CV
+        T[:3, 3] = self.data.cam_xpos[cid]
+        fovy = float(self.model.cam_fovy[cid])
+        return CameraCalibration(cam, intrinsics_from_fovy(fovy, c.width, c.height), T, c.width,
+                                 c.height)
+
+    def calibrations(self) -> dict[str, CameraCalibration]:
+        return {c: self.calibration(c) for c in self.camera_names}
