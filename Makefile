@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/tether demo-run --out runs/default
+	$(BIN)/tether quickstart --out runs/default
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -1,0 +1,196 @@
+"""The ``tether`` command: a thin layer over the library."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from tether.errors import TetherError
+
+app = typer.Typer(no_args_is_help=True, help="tether: few-demo trajectory warping and play.")
+sim_app = typer.Typer(no_args_is_help=True, help="The simulated play world.")
+demos_app = typer.Typer(no_args_is_help=True, help="Scripted demonstrations and datasets.")
+app.add_typer(sim_app, name="sim")
+app.add_typer(demos_app, name="demos")
+console = Console(stderr=True)
+
+ConfigOpt = Annotated[Path | None, typer.Option("--config", help="Scene config (TOML).")]
+VariantOpt = Annotated[str | None, typer.Option("--variant", help="apple, strawberry, basket, cup")]
+
+
+def _fail(exc: Exception) -> None:
+    console.print(f"[bold red]error:[/] {exc}")
+    raise typer.Exit(code=2)
+
+
+def _load(config: Path | None):
+    from tether.sim.config import load_config
+
+    return load_config(config)
+
+
+@sim_app.command("snapshot")
+def sim_snapshot(
+    out: Annotated[Path, typer.Option("--out", help="Output directory.")],
+    config: ConfigOpt = None,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    variant: VariantOpt = None,
+    task: Annotated[str | None, typer.Option("--task", help="Lay out for this task.")] = None,
+) -> None:
+    """Render every camera of a randomised scene and save its calibration."""
+    try:
+        import numpy as np
+
+        from tether.sim.layout import sample_layout
+        from tether.sim.world import SimWorld
+        from tether.viz import image_grid, save_image
+
+        with SimWorld(_load(config), variant=variant) as world:
+            world.reset(sample_layout(world, np.random.default_rng(seed), task))
+            images = world.render()
+            out.mkdir(parents=True, exist_ok=True)
+            for cam, img in images.items():
+                save_image(out / f"{cam}.png", img)
+            save_image(out / "views.png", image_grid(images))
+            calib = {c: k.to_dict() for c, k in world.calibrations().items()}
+            calib["_note"] = "OpenCV convention; wrist pose is the pose at snapshot time"
+            (out / "calibration.json").write_text(json.dumps(calib, indent=2))
+        console.print(f"wrote {', '.join(f'{c}.png' for c in images)} and calibration.json to {out}")
+    except TetherError as exc:
+        _fail(exc)
+
+
+@demos_app.command("record")
+def demos_record(
+    task: Annotated[str, typer.Option("--task")],
+    num: Annotated[int, typer.Option("--num", help="Successful demos wanted.")],
+    out: Annotated[Path, typer.Option("--out", help="Dataset directory (created or appended).")],
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    config: ConfigOpt = None,
+    variant: VariantOpt = None,
+    keep_failures: Annotated[bool, typer.Option("--keep-failures")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
+) -> None:
+    """Record scripted demonstrations of TASK into a LeRobot v3 dataset."""
+    try:
+        from tether.sim.demos import record_demos
+
+        with Progress(
+            TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+            TextColumn("{task.fields[status]}"), TimeElapsedColumn(), console=console,
+        ) as bar:
+            tid = bar.add_task(task, total=num, status="")
+
+            def on_attempt(attempts: int, successes: int, ok: bool) -> None:
+                bar.update(tid, completed=successes, status=f"{attempts} attempts")
+
+            res = record_demos(task, num, seed, out, config=_load(config), variant=variant,
+                               keep_failures=keep_failures, progress=on_attempt)
+        console.print(f"{res.successes}/{res.attempts} attempts succeeded; dataset {out}")
+        if as_json:
+            print(json.dumps(res.to_dict()))
+    except TetherError as exc:
+        _fail(exc)
+
+
+@demos_app.command("show")
+def demos_show(root: Annotated[Path, typer.Argument(help="Dataset directory.")]) -> None:
+    """Summarise a dataset: episodes per task, successes, frames, cameras."""
+    try:
+        from tether.dataset import EpisodeDataset
+
+        ds = EpisodeDataset.open(root)
+        meta = ds.episodes_meta()
+        table = Table(title=f"{root}  ({len(ds)} episodes, {ds.total_frames} frames, {ds.fps} Hz)")
+        for col in ("task", "episodes", "successes", "mean length (s)"):
+            table.add_column(col)
+        for t in ds.tasks:
+            rows = [m for m in meta if m["task"] == t]
+            if not rows:
+                continue
+            mean_len = sum(m["length"] for m in rows) / len(rows) / ds.fps
+            table.add_row(t, str(len(rows)), str(sum(bool(m["success"]) for m in rows)),
+                          f"{mean_len:.1f}")
+        Console().print(table)
+        cams = ", ".join(f"{c} {w}x{h}" for c, (h, w) in ds.cameras.items())
+        Console().print(f"cameras: {cams}")
+    except TetherError as exc:
+        _fail(exc)
+
+
+@demos_app.command("view")
+def demos_view(
+    root: Annotated[Path, typer.Argument(help="Dataset directory.")],
+    episode: Annotated[int, typer.Option("--episode")] = 0,
+    out: Annotated[Path, typer.Option("--out", help=".png contact sheet or .mp4 video")] = Path(
+        "episode.png"
+    ),
+) -> None:
+    """Write a contact sheet (PNG) or a video (MP4) of one episode."""
+    try:
+        from tether.dataset import EpisodeDataset
+        from tether.viz import contact_sheet, save_image, save_video
+
+        ds = EpisodeDataset.open(root)
+        if not 0 <= episode < len(ds):
+            raise TetherError(f"episode {episode} out of range: the dataset has {len(ds)}")
+        ep = ds.read(episode)
+        if out.suffix.lower() == ".mp4":
+            save_video(out, ep)
+        elif out.suffix.lower() == ".png":
+            save_image(out, contact_sheet(ep))
+        else:
+            raise TetherError(f"--out must end in .png or .mp4, got {out.name}")
+        console.print(f"wrote {out}")
+    except TetherError as exc:
+        _fail(exc)
+
+
+@app.command("quickstart")
+def quickstart(
+    out: Annotated[Path, typer.Option("--out")] = Path("runs/default"),
+    num: Annotated[int, typer.Option("--num", help="Demos per task.")] = 2,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    config: ConfigOpt = None,
+) -> None:
+    """The default job: a snapshot, a few demos of every task, and a contact sheet of each."""
+    try:
+        from tether.dataset import EpisodeDataset
+        from tether.sim.demos import record_demos
+        from tether.sim.tasks import TASK_NAMES
+        from tether.viz import contact_sheet, save_image
+
+        sim_snapshot(out / "snapshot", config=config, seed=seed, variant=None, task=None)
+        summary = []
+        demos = out / "demos"
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                      TimeElapsedColumn(), console=console) as bar:
+            tid = bar.add_task("demos", total=num * len(TASK_NAMES))
+            for task in TASK_NAMES:
+                have = 0
+                if (demos / "meta" / "info.json").exists():
+                    have = sum(m["task"] == task and m["success"]
+                               for m in EpisodeDataset.open(demos).episodes_meta())
+                if have < num:
+                    res = record_demos(task, num - have, seed + have, demos, config=_load(config),
+                                       progress=lambda *_: bar.advance(tid, 0))
+                    summary.append(res.to_dict())
+                bar.advance(tid, num)
+        ds = EpisodeDataset.open(demos)
+        sheets = out / "sheets"
+        for i, m in enumerate(ds.episodes_meta()):
+            save_image(sheets / f"episode_{i:03d}_{m['task']}.png", contact_sheet(ds.read(i)))
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        console.print(f"[green]done[/]: {len(ds)} demos in {demos}, contact sheets in {sheets}")
+    except TetherError as exc:
+        _fail(exc)
+
+
+if __name__ == "__main__":
+    app()
