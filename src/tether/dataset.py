@@ -20,8 +20,18 @@ tether writes one file per episode (``file_index`` = episode index within its ch
 Appends are crash safe: every file is written under a temporary name and moved into place with
 ``os.replace``; ``meta/info.json`` is replaced last and its ``total_episodes`` is the commit
 point. Files of episodes at or past ``total_episodes`` are leftovers of a killed writer: readers
-ignore them and the next append deletes them. Appends from several processes are serialised
-with an ``flock`` on ``meta/.tether-write.lock``.
+ignore them and the next append (or :meth:`EpisodeDataset.discard_uncommitted`) deletes them.
+LeRobot does not know this rule and loads every parquet file it finds, so hand it datasets with
+no leftovers. Appends from several processes are serialised with an ``flock`` on
+``meta/.tether-write.lock``; each append first reloads what other writers committed.
+
+Episode metadata LeRobot has no column for goes in ``tether/success``, ``tether/instruction``,
+``tether/calibration`` ({camera: CameraCalibration.to_dict()} as JSON) and ``tether/metadata``
+(JSON; numpy values become plain numbers and lists). The LeRobot task string is
+``Episode.task``. Datasets written by LeRobot with tether's features read back with
+``success=False``, ``instruction=task``, no calibration and empty metadata. Appending tether
+episodes to such a dataset works for tether, but LeRobot then refuses the mix of episode
+metadata files with and without ``tether/*`` columns.
 
 Actions and state are stored as float32 (LeRobot's convention) and read back as float64, so
 values round-trip to float32 precision (relative error about 6e-8). Frames are stored as lossy
@@ -79,13 +89,15 @@ VIDEO_CODEC = "libx264"
 VIDEO_PIX_FMT = "yuv420p"
 VIDEO_CRF = 13
 VIDEO_GOP = 10
-VIDEO_PRESET = "medium"
+VIDEO_PRESET = "fast"
 _SWS_FLAGS = ["-sws_flags", "accurate_rnd+full_chroma_int"]
 
 QUANTILES: tuple[float, ...] = (0.01, 0.10, 0.50, 0.90, 0.99)
 _QUANTILE_KEYS = tuple(f"q{round(q * 100):02d}" for q in QUANTILES)
-_IMAGE_STATS_MAX_FRAMES = 100  # like LeRobot: stats over <= ~100 evenly spaced frames
-_IMAGE_STATS_TARGET_SIDE = 150  # and frames subsampled to about this size
+# Like LeRobot: image stats over every frame of short episodes, ~T**0.75 evenly spaced frames
+# of long ones, each subsampled to about 150 pixels on its long side.
+_IMAGE_STATS_MAX_FRAMES = 100
+_IMAGE_STATS_TARGET_SIDE = 150
 
 _DEFAULT_FEATURES: dict[str, dict[str, Any]] = {
     "timestamp": {"dtype": "float32", "shape": [1], "names": None},
@@ -480,10 +492,9 @@ class EpisodeDataset:
     def _episode_rows(self, row: dict[str, Any]) -> pa.Table:
         """The data rows of one episode, also from files holding several episodes."""
         path: Path = row["_data_path"]
-        table = _read_parquet(path, "data file")
-        for col in (ACTION_KEY, STATE_KEY, "episode_index", "frame_index"):
-            if col not in table.column_names:
-                raise DatasetError(f"data file {path} has no column {col!r}")
+        columns = [ACTION_KEY, STATE_KEY, "episode_index", "frame_index"]
+        table = _read_parquet(path, "data file", columns=columns)
+        # Filter after reading: pushdown filters would make a missing column a silent empty read.
         table = table.filter(pc.equal(table["episode_index"], row["episode_index"]))
         table = table.sort_by("frame_index")
         if table.num_rows != row["length"]:
@@ -555,13 +566,21 @@ class EpisodeDataset:
         """Delete files a killed writer left behind (call with the write lock held)."""
         removed: list[Path] = []
         keep = self._referenced()
-        dirs = [self._root / "data", self._root / EPISODES_DIR]
-        dirs += [self._root / "videos" / (IMAGE_KEY_PREFIX + cam) for cam in self._cameras]
-        for base in dirs:
+        last = self._episodes[-1] if self._episodes else {}
+        # Writers only put files after the last committed episode's files, so chunks before
+        # the last one in use cannot hold leftovers.
+        dirs = {self._root / "data": "data/", self._root / EPISODES_DIR: "meta/episodes/"}
+        for cam in self._cameras:
+            key = IMAGE_KEY_PREFIX + cam
+            dirs[self._root / "videos" / key] = f"videos/{key}/"
+        for base, prefix in dirs.items():
             if not base.is_dir():
                 continue
+            first_chunk = int(last.get(prefix + "chunk_index", 0))
             for chunk in base.iterdir():
                 if not (chunk.is_dir() and _CHUNK_RE.fullmatch(chunk.name)):
+                    continue
+                if int(chunk.name.split("-")[1]) < first_chunk:
                     continue
                 for f in chunk.iterdir():
                     orphan = _TMP_MARK in f.name or (
@@ -588,6 +607,15 @@ class EpisodeDataset:
         return removed
 
     def _load(self) -> None:
+        """(Re)read the committed state; on failure the previous state stays in place."""
+        before = (self._info, self._cameras, self._tasks, self._episodes, self._stats)
+        try:
+            self._load_unchecked()
+        except BaseException:
+            self._info, self._cameras, self._tasks, self._episodes, self._stats = before
+            raise
+
+    def _load_unchecked(self) -> None:
         root = self._root
         if not root.exists():
             raise DatasetError(f"dataset directory {root} does not exist")
@@ -937,11 +965,16 @@ def _write_parquet_atomic(path: Path, table: pa.Table) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def _read_parquet(path: Path, what: str) -> pa.Table:
+def _read_parquet(path: Path, what: str, columns: list[str] | None = None) -> pa.Table:
     if not path.is_file():
         raise DatasetError(f"{what} {path} is missing")
     try:
-        return pq.read_table(path)
+        pf = pq.ParquetFile(path)
+        if columns is not None:
+            missing = [c for c in columns if c not in pf.schema_arrow.names]
+            if missing:
+                raise DatasetError(f"{what} {path} has no column(s) {missing}")
+        return pf.read(columns=columns)
     except (pa.ArrowException, OSError) as exc:
         raise DatasetError(f"corrupt {what} {path}: {exc}") from exc
 
@@ -1050,8 +1083,8 @@ def _vector_stats(x: NDArray[Any]) -> dict[str, NDArray[Any]]:
     """LeRobot per-episode stats of a (N, D) feature: each stat has shape (D,)."""
     xf = x.astype(np.float64)
     return {
-        "min": x.min(axis=0),
-        "max": x.max(axis=0),
+        "min": xf.min(axis=0),  # float64 even for integer columns, as LeRobot writes them
+        "max": xf.max(axis=0),
         "mean": xf.mean(axis=0),
         "std": xf.std(axis=0),
         "count": np.array([x.shape[0]]),
@@ -1062,7 +1095,11 @@ def _vector_stats(x: NDArray[Any]) -> dict[str, NDArray[Any]]:
 def _image_stats(frames: NDArray[np.uint8]) -> dict[str, NDArray[Any]]:
     """Per-channel stats in [0, 1], shaped (3, 1, 1), over a subsample of frames (as LeRobot)."""
     t, h, w, _ = frames.shape
-    n = t if t < _IMAGE_STATS_MAX_FRAMES else min(max(100, int(t**0.75)), 10_000)
+    n = (
+        t
+        if t < _IMAGE_STATS_MAX_FRAMES
+        else min(max(_IMAGE_STATS_MAX_FRAMES, int(t**0.75)), 10_000)
+    )
     picks = np.round(np.linspace(0, t - 1, n)).astype(int)
     step = max(1, max(h, w) // _IMAGE_STATS_TARGET_SIDE) if max(h, w) >= 300 else 1
     sub = frames[picks, ::step, ::step].reshape(-1, 3)

@@ -140,7 +140,8 @@ class ScriptedExpert:
         others = [n for n in w.object_names if n != mover]
         occ = [(w.object_pose(n).position, footprint(w, n)) for n in others]
         region = w.config.regions[surface]
-        xy = sample_free_xy(self.rng, region, footprint(w, mover), occ, 0.03)
+        xy = sample_free_xy(self.rng, region, footprint(w, mover), occ, 0.03,
+                            lane=surface == "shelf")
         z = 0.0 if surface == "table" else w.config.shelf.middle_z
         return np.r_[xy, z]
 
@@ -148,6 +149,12 @@ class ScriptedExpert:
         obj = self.world.config.objects[self.world.fruit]
         body_h = obj.height * (0.78 if obj.kind == "pineapple" else 1.0)
         return float(np.clip(body_h * 0.6 + style.grasp_dz, 0.012, body_h))
+
+    def _level_grasp_height(self, style: ExpertStyle) -> float:
+        """Level grasps hold the fruit high: the wrist (4.5 cm radius) must clear the board."""
+        obj = self.world.config.objects[self.world.fruit]
+        body_h = obj.height * (0.78 if obj.kind == "pineapple" else 1.0)
+        return float(np.clip(body_h * 0.78 + abs(style.grasp_dz), 0.012, body_h))
 
     def _topdown_yaw(self, style: ExpertStyle, base: float | None = None) -> float:
         y = self.rng.uniform(-np.pi / 3, np.pi / 3) if base is None else base
@@ -184,15 +191,15 @@ class ScriptedExpert:
         w = self.world
         f = w.object_pose(w.fruit).position
         tilt = 0.0 if on_shelf else style.tilt
-        yaw = (0.0 if on_shelf else float(np.arctan2(f[1], f[0]))) + style.yaw_noise * 0.5
+        yaw = (0.0 if on_shelf else self._clear_approach_yaw(f)) + style.yaw_noise * 0.5
         q = horizontal(yaw, tilt)
         a = approach_axis(q)
-        zg = f[2] + self._fruit_grasp_height(style)
+        zg = f[2] + self._level_grasp_height(style)
         grasp = np.r_[f[:2], zg] + a * 0.004
         pre = grasp - a * (style.approach + 0.04)
         lift = grasp + np.array([0, 0, 0.02 if on_shelf else 0.10 + style.carry_lift])
         # turn the hand level away from the shelf, then come in
-        ready = np.array([0.36, 0.5 * pre[1], max(pre[2] + 0.06, 0.22)])
+        ready = np.array([0.46, 0.5 * pre[1], max(pre[2] + 0.06, 0.24)])
         keys = [
             Keyframe(ready, q, OPEN),
             Keyframe(pre + np.array([0, 0, 0.06]) + self._noise(style), q, OPEN),
@@ -207,13 +214,35 @@ class ScriptedExpert:
             keys.append(Keyframe(out, q, CLOSED))
         return keys
 
+    def _corridor_clearance(self, target: NDArray, yaw: float) -> float:
+        """Free room (m) around the level hand's corridor to ``target`` along ``yaw``."""
+        w = self.world
+        others = [(w.object_pose(n).position, footprint(w, n)) for n in w.object_names
+                  if n != w.fruit]
+        a = np.array([np.cos(yaw), np.sin(yaw)])
+        side = np.array([-a[1], a[0]])
+        pts = [target[:2] - a * s + side * o for s in np.linspace(0.04, 0.30, 8)
+               for o in (-0.1, 0.0, 0.1)]
+        return min((np.linalg.norm(p - c[:2]) - r for p in pts for c, r in others), default=1.0)
+
+    def _clear_approach_yaw(self, target: NDArray) -> float:
+        """The level approach direction (near radial) whose hand corridor is clearest."""
+        radial = float(np.arctan2(target[1], target[0]))
+        best, best_score = radial, -np.inf
+        for dyaw in np.deg2rad(np.arange(-45, 46, 5)):
+            # prefer radial when both are clear
+            score = self._corridor_clearance(target, radial + dyaw) - 0.002 * abs(np.rad2deg(dyaw))
+            if score > best_score:
+                best, best_score = radial + dyaw, score
+        return best
+
     def _fruit_table_shelf(self, style: ExpertStyle) -> list[Keyframe]:
         w = self.world
         target = self._free_spot("shelf", w.fruit)
         keys = self._horizontal_pick(style, on_shelf=False)
         q = horizontal(style.yaw_noise * 0.5, 0.0)
-        zg = target[2] + self._fruit_grasp_height(style) + 0.012
-        carry_z = target[2] + self._fruit_grasp_height(style) + 0.05 + style.carry_lift * 0.5
+        zg = target[2] + self._level_grasp_height(style) + 0.012
+        carry_z = target[2] + self._level_grasp_height(style) + 0.05 + style.carry_lift * 0.5
         front = w.config.shelf.front_x - 0.10
         place = np.r_[target[:2], zg]
         keys += [
@@ -226,11 +255,16 @@ class ScriptedExpert:
         return keys
 
     def _fruit_shelf_table(self, style: ExpertStyle) -> list[Keyframe]:
+        # the fruit arrives level from the shelf (yaw ~ 0): pick a spot with a clear corridor
         target = self._free_spot("table", self.world.fruit)
+        for _ in range(50):
+            if self._corridor_clearance(target, 0.0) > 0.02:
+                break
+            target = self._free_spot("table", self.world.fruit)
         keys = self._horizontal_pick(style, on_shelf=True)
         q = keys[-1].quat
         a = approach_axis(q)
-        zg = target[2] + self._fruit_grasp_height(style) + 0.01
+        zg = target[2] + self._level_grasp_height(style) + 0.01
         place = np.r_[target[:2], zg]
         keys += [
             Keyframe(place + np.array([0, 0, 0.08 + style.carry_lift]) + self._noise(style), q,

@@ -17,18 +17,35 @@ def footprint(world: SimWorld, name: str) -> float:
     return float(world.config.objects[name].radius)
 
 
+# On the shelf the hand comes in level and is this wide (half, m): objects side by side there
+# need this much more room in y than their footprints, or the hand meets the neighbour.
+SHELF_HAND_HALF_WIDTH = 0.10
+
+
 def sample_free_xy(
     rng: np.random.Generator,
     region: Region,
     radius: float,
     occupied: list[tuple[np.ndarray, float]],
     separation: float,
-    tries: int = 200,
+    tries: int = 400,
+    lane: bool = False,
 ) -> np.ndarray:
-    """A uniform point in the region at least ``radius + r + separation`` from every occupant."""
+    """A uniform point in the region at least ``radius + r + separation`` from every occupant.
+
+    With ``lane`` (shelf placements) neighbours must also be apart in y by the hand's half width
+    plus the larger footprint, so a level approach to either object passes the other.
+    """
     for _ in range(tries):
         xy = np.array([rng.uniform(*region.x), rng.uniform(*region.y)])
-        if all(np.linalg.norm(xy - c[:2]) >= radius + r + separation for c, r in occupied):
+        if all(np.linalg.norm(xy - c[:2]) >= radius + r + separation for c, r in occupied) and (
+            not lane
+            or all(
+                abs(xy[1] - c[1]) >= SHELF_HAND_HALF_WIDTH + max(radius, r) + 0.01
+                for c, r in occupied
+                if abs(c[2] - 0.0) > 0.05  # only neighbours that are on the shelf too
+            )
+        ):
             return xy
     raise SimError("could not place an object without overlap; enlarge the placement regions")
 
@@ -55,14 +72,26 @@ def sample_layout(world: SimWorld, rng: np.random.Generator, task: str | None = 
     occupied: list[tuple[np.ndarray, float]] = []
     sep = cfg.min_separation
     surface_z = {"table": 0.0, "shelf": cfg.shelf.middle_z}
-    xy = sample_free_xy(rng, cfg.regions[cont_loc], footprint(world, cont), occupied, sep)
+    region = cfg.regions[cont_loc]
+    shelf_target = task is not None and get_task(task).target == "shelf"
+    if cont_loc == "shelf" and (fruit_loc == "shelf" or shelf_target):
+        # both on the shelf: the container takes one end so the fruit's lane stays free
+        lo, hi = region.y
+        end = (lo, lo + 0.06) if rng.random() < 0.5 else (hi - 0.06, hi)
+        region = Region(x=region.x, y=end)
+    xy = sample_free_xy(rng, region, footprint(world, cont), occupied, sep)
     out[cont] = (np.r_[xy, surface_z[cont_loc]], yaw())
     occupied.append((out[cont][0], footprint(world, cont)))
     if fruit_loc == "bowl":
         off = rng.uniform(-0.008, 0.008, 2)
         out[fruit] = (np.r_[xy + off, BOTTOM_THICKNESS], yaw())
     else:
-        fxy = sample_free_xy(rng, cfg.regions[fruit_loc], footprint(world, fruit), occupied, sep)
+        region = cfg.regions[fruit_loc]
+        if fruit_loc == "shelf" and shelf_target:
+            lo, hi = region.y  # the container is coming: keep to one end
+            region = Region(x=region.x, y=(lo, lo + 0.05) if rng.random() < 0.5 else (hi - 0.05, hi))
+        fxy = sample_free_xy(rng, region, footprint(world, fruit), occupied, sep,
+                             lane=fruit_loc == "shelf")
         out[fruit] = (np.r_[fxy, surface_z[fruit_loc]], yaw())
         occupied.append((out[fruit][0], footprint(world, fruit)))
     for name in world.distractor_names:

@@ -222,6 +222,7 @@ class SimWorld:
         if r is None:
             c = self.config.cameras[cam]
             r = mujoco.Renderer(self.model, c.height, c.width)
+            r.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0  # unseen behind the walls; ~25% faster
             self._renderers[cam] = r
         return r
 

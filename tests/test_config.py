@@ -1,0 +1,61 @@
+import tomllib
+from importlib import resources
+
+import pytest
+
+from tether.errors import ConfigError
+from tether.sim.config import load_config, parse_config
+
+
+def _default() -> dict:
+    return tomllib.loads(resources.files("tether.sim.configs").joinpath("default.toml").read_text())
+
+
+def test_default_config_reproduces_the_play_setup():
+    cfg = load_config()
+    assert cfg.fruit == "pineapple" and cfg.container == "bowl"
+    assert {"left", "right", "wrist"} <= set(cfg.cameras)
+    assert cfg.control_hz == 15
+    assert set(cfg.variants) == {"apple", "strawberry", "basket", "cup"}
+    straw, pine = cfg.objects["strawberry"], cfg.objects["pineapple"]
+    assert straw.height < pine.height / 2
+    assert cfg.objects["cup"].radius == pytest.approx(cfg.objects["bowl"].radius / 2)
+    assert cfg.with_variant("apple").fruit == "apple"
+
+
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        (lambda d: d["objects"]["bowl"].__setitem__("mass", -1), "objects.bowl.mass: must be > 0"),
+        (lambda d: d["objects"]["bowl"].__setitem__("kind", "vase"), "objects.bowl.kind"),
+        (lambda d: d["objects"]["bowl"].pop("radius"), "objects.bowl.radius: missing"),
+        (lambda d: d["cameras"]["left"].__setitem__("width", 641), "cameras.left: width and height"),
+        (lambda d: d["cameras"]["left"].pop("look_at"), "cameras.left.look_at: missing"),
+        (lambda d: d["workspace"].__setitem__("min", [0, 0]), "workspace.min: must be a list of 3"),
+        (lambda d: d["scene"].__setitem__("fruit", "banana"), "scene.fruit: no object named"),
+        (lambda d: d["objects"]["apple"].__setitem__("colour", [1, 0, 0]), "objects.apple.colour"),
+        (lambda d: d["table"].__setitem__("color", [2, 0, 0]), "table.color"),
+        (lambda d: d["sim"].__setitem__("control_hz", 0), "sim.control_hz"),
+        (lambda d: d["variants"].__setitem__("x", {"fruit": "bowl"}), "variants.x.fruit"),
+    ],
+)
+def test_bad_config_names_the_field(mutate, message):
+    data = _default()
+    mutate(data)
+    with pytest.raises(ConfigError) as err:
+        parse_config(data)
+    assert message in str(err.value)
+
+
+def test_missing_and_invalid_files(tmp_path):
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "nope.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[sim\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(bad)
+
+
+def test_unknown_variant():
+    with pytest.raises(ConfigError, match="variants.banana"):
+        load_config().with_variant("banana")

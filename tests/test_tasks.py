@@ -1,0 +1,86 @@
+import numpy as np
+import pytest
+
+from tether.errors import SimError
+from tether.sim import tasks
+from tether.sim.scene import BOTTOM_THICKNESS
+from tether.sim.world import SimWorld
+
+TABLE_F = np.array([0.45, -0.2, 0.0])
+TABLE_B = np.array([0.50, 0.0, 0.0])
+SHELF_F = np.array([0.73, 0.10, 0.20])
+SHELF_B = np.array([0.73, 0.30, 0.20])
+
+
+@pytest.fixture(scope="module")
+def world():
+    w = SimWorld(render=False, cameras=[])
+    yield w
+    w.close()
+
+
+def test_six_tasks_with_instructions():
+    assert tasks.TASK_NAMES == (
+        "pineapple-table-shelf",
+        "pineapple-shelf-table",
+        "pineapple-table-bowl",
+        "pineapple-bowl-table",
+        "bowl-table-shelf",
+        "bowl-shelf-table",
+    )
+    assert all(t.instruction for t in tasks.TASKS.values())
+    with pytest.raises(SimError, match="unknown task"):
+        tasks.get_task("pineapple-floor")
+
+
+@pytest.mark.parametrize(
+    ("fruit", "bowl", "fruit_loc", "bowl_loc", "available"),
+    [
+        (TABLE_F, TABLE_B, "table", "table",
+         {"pineapple-table-shelf", "pineapple-table-bowl", "bowl-table-shelf"}),
+        (SHELF_F, TABLE_B, "shelf", "table", {"pineapple-shelf-table", "bowl-table-shelf"}),
+        (TABLE_F, SHELF_B, "table", "shelf", {"pineapple-table-shelf", "bowl-shelf-table"}),
+        (SHELF_F, SHELF_B, "shelf", "shelf", {"pineapple-shelf-table", "bowl-shelf-table"}),
+        (TABLE_B + [0, 0, BOTTOM_THICKNESS], TABLE_B, "bowl", "table", {"pineapple-bowl-table"}),
+    ],
+)
+def test_locations_and_preconditions(world, fruit, bowl, fruit_loc, bowl_loc, available):
+    world.reset({"pineapple": (fruit, 0.3), "bowl": (bowl, 0.0)})
+    assert tasks.location(world, "pineapple") == fruit_loc
+    assert tasks.location(world, "bowl") == bowl_loc
+    assert set(tasks.available_tasks(world)) == available  # every state leaves a next task
+    state = tasks.scene_state(world)
+    assert state.locations == {"pineapple": fruit_loc, "bowl": bowl_loc}
+    assert all(state.upright.values()) and not any(state.fallen.values())
+    assert tasks.needs_intervention(world) is None
+
+
+def test_success_requires_target_and_undisturbed_others(world):
+    world.reset({"pineapple": (TABLE_F, 0.0), "bowl": (TABLE_B, 0.0)})
+    start = world.object_poses()
+    assert not tasks.success(world, "pineapple-table-shelf", start)
+    world.reset({"pineapple": (SHELF_F, 0.0), "bowl": (TABLE_B, 0.0)})
+    ok, reason = tasks.evaluate(world, "pineapple-table-shelf", start)
+    assert ok, reason
+    world.reset({"pineapple": (SHELF_F, 0.0), "bowl": (TABLE_B + [0.0, -0.12, 0.0], 0.0)})
+    ok, reason = tasks.evaluate(world, "pineapple-table-shelf", start)
+    assert not ok and "bowl was disturbed" in reason
+
+
+def test_container_tasks_need_an_upright_bowl(world):
+    world.reset({"pineapple": (TABLE_F, 0.0), "bowl": (TABLE_B, 0.0)})
+    start = world.object_poses()
+    world.reset({"pineapple": (TABLE_F, 0.0), "bowl": (SHELF_B, 0.0)})
+    assert tasks.success(world, "bowl-table-shelf", start)
+    flipped = np.array([0.0, 1.0, 0.0, 0.0])  # upside down
+    world.set_object_pose("bowl", SHELF_B + [0, 0, 0.07], quat=flipped)
+    world.step(world.hold_action())
+    assert not tasks.success(world, "bowl-table-shelf", start)
+    assert "not upright" in tasks.needs_intervention(world)
+
+
+def test_fallen_object_needs_intervention(world):
+    world.reset({"pineapple": (np.array([0.4, 0.9, -0.7]), 0.0), "bowl": (TABLE_B, 0.0)},
+                settle=False)
+    assert tasks.location(world, "pineapple") == "fallen"
+    assert "fell off the table" in tasks.needs_intervention(world)
