@@ -89,7 +89,7 @@ VIDEO_CODEC = "libx264"
 VIDEO_PIX_FMT = "yuv420p"
 VIDEO_CRF = 13
 VIDEO_GOP = 10
-VIDEO_PRESET = "fast"
+VIDEO_PRESET = "veryfast"  # encoding dominates append time; slower presets gain little here
 _SWS_FLAGS = ["-sws_flags", "accurate_rnd+full_chroma_int"]
 
 QUANTILES: tuple[float, ...] = (0.01, 0.10, 0.50, 0.90, 0.99)
@@ -401,7 +401,9 @@ class EpisodeDataset:
         row["dataset_from_index"], row["dataset_to_index"] = start, start + n
         ep_stats: Stats = {}
 
-        # 1. videos
+        # 1. videos, all cameras encoded at once
+        jobs: dict[Path, NDArray[np.uint8]] = {}
+        finals: dict[Path, Path] = {}
         for cam in self._cameras:
             key = IMAGE_KEY_PREFIX + cam
             chunk, file = self._next_location(key)
@@ -411,16 +413,19 @@ class EpisodeDataset:
             self._check_unreferenced(path)
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = _tmp_path(path)
-            try:
-                _encode_video(tmp, ep.frames[cam], fps)
-                _replace(tmp, path)
-            finally:
-                tmp.unlink(missing_ok=True)
+            jobs[tmp], finals[tmp] = ep.frames[cam], path
             row[f"videos/{key}/chunk_index"] = chunk
             row[f"videos/{key}/file_index"] = file
             row[f"videos/{key}/from_timestamp"] = 0.0
             row[f"videos/{key}/to_timestamp"] = n / fps
             ep_stats[key] = _image_stats(ep.frames[cam])
+        try:
+            _encode_videos(jobs, fps)
+            for tmp, path in finals.items():
+                _replace(tmp, path)
+        finally:
+            for tmp in jobs:
+                tmp.unlink(missing_ok=True)
         _call_hook("videos", idx)
 
         # 2. per-frame data
@@ -1001,40 +1006,40 @@ def _vector_column(table: pa.Table, name: str, dim: int, path: Path) -> NDArray[
 # ---------------------------------------------------------------------- video
 
 
-def _encode_video(path: Path, frames: NDArray[np.uint8], fps: int) -> None:
-    _, h, w, _ = frames.shape
-    writer = imageio_ffmpeg.write_frames(
-        str(path),
-        (w, h),
-        fps=fps,
-        codec=VIDEO_CODEC,
-        pix_fmt_in="rgb24",
-        pix_fmt_out=VIDEO_PIX_FMT,
-        quality=None,
-        macro_block_size=2,
-        ffmpeg_log_level="error",
-        output_params=[
-            *_SWS_FLAGS,
-            "-crf",
-            str(VIDEO_CRF),
-            "-g",
-            str(VIDEO_GOP),
-            "-preset",
-            VIDEO_PRESET,
-            "-f",
-            "mp4",
-        ],
-    )
+def _encode_videos(jobs: dict[Path, NDArray[np.uint8]], fps: int) -> None:
+    """Encode each (T, H, W, 3) array to its path; one ffmpeg per video, all fed in lockstep."""
+    writers = {}
     try:
-        writer.send(None)
-        for frame in frames:
-            writer.send(np.ascontiguousarray(frame))
+        for path, frames in jobs.items():
+            _, h, w, _ = frames.shape
+            writers[path] = imageio_ffmpeg.write_frames(
+                str(path),
+                (w, h),
+                fps=fps,
+                codec=VIDEO_CODEC,
+                pix_fmt_in="rgb24",
+                pix_fmt_out=VIDEO_PIX_FMT,
+                quality=None,
+                macro_block_size=2,
+                ffmpeg_log_level="error",
+                output_params=[
+                    *_SWS_FLAGS,
+                    *("-crf", str(VIDEO_CRF), "-g", str(VIDEO_GOP), "-preset", VIDEO_PRESET),
+                    *("-f", "mp4"),  # the temporary name has no .mp4 suffix
+                ],
+            )
+            writers[path].send(None)
+        for t in range(max((len(f) for f in jobs.values()), default=0)):
+            for path, frames in jobs.items():
+                writers[path].send(np.ascontiguousarray(frames[t]))
     except OSError as exc:
-        raise DatasetError(f"video encoding of {path} failed: {exc}") from exc
+        raise DatasetError(f"video encoding failed: {exc}") from exc
     finally:
-        writer.close()
-    if not path.is_file() or path.stat().st_size == 0:
-        raise DatasetError(f"ffmpeg did not write {path}")
+        for writer in writers.values():
+            writer.close()  # waits for ffmpeg to finish the file
+    for path in jobs:
+        if not path.is_file() or path.stat().st_size == 0:
+            raise DatasetError(f"ffmpeg did not write {path}")
 
 
 def _decode_video(

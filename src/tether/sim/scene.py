@@ -296,12 +296,17 @@ def build_mjcf(cfg: SceneConfig, distractor_names: list[str] | None = None) -> s
     <material name="mat_shelf" texture="tex_shelf" texrepeat="4 4" texuniform="true"/>
     <material name="mat_shelf_post" rgba="0.35 0.3 0.25 1"/>
     <material name="mat_floor" rgba="0.3 0.32 0.36 1"/>
+    <material name="mat_wall" rgba="0.74 0.76 0.80 1"/>
     {"".join(assets)}
   </asset>
   <worldbody>
     <light name="key" pos="0.4 -0.4 1.8" dir="0 0.2 -1" diffuse="0.55 0.55 0.55" castshadow="false"/>
     <light name="fill" pos="0.6 0.8 1.5" dir="0 -0.4 -1" diffuse="0.25 0.25 0.25" castshadow="false"/>
     <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 -0.75" material="mat_floor" class="static"/>
+    <geom name="wall_back" type="box" size="0.02 2.2 1.2" pos="1.9 0 0.4" material="mat_wall" class="visual"/>
+    <geom name="wall_left" type="box" size="2.2 0.02 1.2" pos="0.4 1.9 0.4" material="mat_wall" class="visual"/>
+    <geom name="wall_right" type="box" size="2.2 0.02 1.2" pos="0.4 -1.9 0.4" material="mat_wall" class="visual"/>
+    <geom name="wall_front" type="box" size="0.02 2.2 1.2" pos="-1.2 0 0.4" material="mat_wall" class="visual"/>
     <geom name="table" class="static" type="box" size="{sx} {sy} 0.02" pos="{tx} {ty} -0.02"
           material="mat_table"/>
     {_shelf_xml(cfg, shelf_tex)}
