@@ -24,6 +24,9 @@ ignore them and the next append (or :meth:`EpisodeDataset.discard_uncommitted`) 
 LeRobot does not know this rule and loads every parquet file it finds, so hand it datasets with
 no leftovers. Appends from several processes are serialised with an ``flock`` on
 ``meta/.tether-write.lock``; each append first reloads what other writers committed.
+``meta/stats.json`` is rewritten just before the commit, so after a crash it may count the lost
+episode until the next append; :meth:`EpisodeDataset.stats` always aggregates the per-episode
+stats of committed episodes.
 
 Episode metadata LeRobot has no column for goes in ``tether/success``, ``tether/instruction``,
 ``tether/calibration`` ({camera: CameraCalibration.to_dict()} as JSON) and ``tether/metadata``
@@ -35,7 +38,8 @@ metadata files with and without ``tether/*`` columns.
 
 Actions and state are stored as float32 (LeRobot's convention) and read back as float64, so
 values round-trip to float32 precision (relative error about 6e-8). Frames are stored as lossy
-H.264, so frames read back differ slightly from those written.
+H.264 (crf 13, yuv420p), so frames read back differ slightly from those written: a mean absolute
+error of about 1 in 0..255 on smooth renders, more on fine colour detail (4:2:0 chroma).
 """
 
 from __future__ import annotations
@@ -709,18 +713,23 @@ class EpisodeDataset:
         row = dict(raw)
         row["tasks"] = list(raw["tasks"]) if isinstance(raw["tasks"], list) else [raw["tasks"]]
         row["_meta_path"] = meta_path
-        row["_data_path"] = self._root / self._info["data_path"].format(
-            chunk_index=int(raw["data/chunk_index"]), file_index=int(raw["data/file_index"])
-        )
-        row["_video_paths"] = {
-            IMAGE_KEY_PREFIX + cam: self._root
-            / self._info["video_path"].format(
-                video_key=IMAGE_KEY_PREFIX + cam,
-                chunk_index=int(raw[f"videos/{IMAGE_KEY_PREFIX + cam}/chunk_index"]),
-                file_index=int(raw[f"videos/{IMAGE_KEY_PREFIX + cam}/file_index"]),
+        try:
+            row["_data_path"] = self._root / self._info["data_path"].format(
+                chunk_index=int(raw["data/chunk_index"]), file_index=int(raw["data/file_index"])
             )
-            for cam in self._cameras
-        }
+            row["_video_paths"] = {}
+            for cam in self._cameras:
+                key = IMAGE_KEY_PREFIX + cam
+                row["_video_paths"][key] = self._root / self._info["video_path"].format(
+                    video_key=key,
+                    chunk_index=int(raw[f"videos/{key}/chunk_index"]),
+                    file_index=int(raw[f"videos/{key}/file_index"]),
+                )
+        except (KeyError, IndexError, ValueError, TypeError) as exc:
+            raise DatasetError(
+                f"episode {raw.get('episode_index')} in {meta_path}: cannot resolve its files "
+                f"with data_path/video_path of {self._root / INFO_PATH}: {exc!r}"
+            ) from exc
         row.setdefault("meta/episodes/chunk_index", _chunk_file(meta_path)[0])
         row.setdefault("meta/episodes/file_index", _chunk_file(meta_path)[1])
         return row

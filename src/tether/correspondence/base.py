@@ -1,0 +1,65 @@
+"""One interface for every correspondence backend.
+
+A matcher is given a source view, pixels in it, and a target view, and returns where those pixels
+went in the target view with a confidence in [0, 1]. Views carry their calibration and, in
+simulation, the scene state, so that the privileged ``oracle`` backend fits the same interface.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tether.geometry import CameraCalibration
+
+
+@dataclass(frozen=True)
+class View:
+    """One camera image of a scene."""
+
+    image: NDArray[np.uint8]  # (H, W, 3) RGB
+    camera: str
+    calibration: CameraCalibration | None = None
+    # simulator-only context (object poses, variant), used by the oracle; None on a real robot
+    sim_state: dict[str, Any] | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        img = self.image
+        if not isinstance(img, np.ndarray) or img.ndim != 3 or img.shape[2] != 3:
+            raise ValueError(f"view {self.camera!r}: image must be (H, W, 3), got {np.shape(img)}")
+        if img.dtype != np.uint8:
+            raise ValueError(f"view {self.camera!r}: image must be uint8, got {img.dtype}")
+
+
+@dataclass(frozen=True)
+class MatchResult:
+    pixels: NDArray[np.float64]  # (K, 2) target pixels (u, v)
+    confidence: NDArray[np.float64]  # (K,) in [0, 1]; 0 means "no trustworthy match"
+
+
+@runtime_checkable
+class Matcher(Protocol):
+    """Finds where source pixels went in a target view."""
+
+    name: str
+
+    def match(self, source: View, pixels: NDArray[np.float64], target: View) -> MatchResult: ...
+
+
+def check_pixels(pixels: Any, view: View) -> NDArray[np.float64]:
+    """Validate query pixels: (K, 2), finite. Pixels may lie outside the image (then conf 0)."""
+    px = np.asarray(pixels, dtype=np.float64)
+    if px.ndim != 2 or px.shape[1] != 2:
+        raise ValueError(f"pixels must be (K, 2), got {px.shape}")
+    if not np.all(np.isfinite(px)):
+        raise ValueError("query pixels contain NaN or inf")
+    return px
+
+
+def inside(pixels: NDArray[np.float64], view: View, margin: float = 0.0) -> NDArray[np.bool_]:
+    h, w = view.image.shape[:2]
+    u, v = pixels[:, 0], pixels[:, 1]
+    return (u >= margin) & (v >= margin) & (u <= w - 1 - margin) & (v <= h - 1 - margin)
