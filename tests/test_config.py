@@ -57,5 +57,5 @@ def test_missing_and_invalid_files(tmp_path):
 
 
 def test_unknown_variant():
-    with pytest.raises(ConfigError, match="variants.banana"):
+    with pytest.raises(ConfigError, match=r"variants\.banana"):
         load_config().with_variant("banana")

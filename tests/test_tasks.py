@@ -41,7 +41,7 @@ def test_six_tasks_with_instructions():
         (SHELF_F, TABLE_B, "shelf", "table", {"pineapple-shelf-table", "bowl-table-shelf"}),
         (TABLE_F, SHELF_B, "table", "shelf", {"pineapple-table-shelf", "bowl-shelf-table"}),
         (SHELF_F, SHELF_B, "shelf", "shelf", {"pineapple-shelf-table", "bowl-shelf-table"}),
-        (TABLE_B + [0, 0, BOTTOM_THICKNESS], TABLE_B, "bowl", "table", {"pineapple-bowl-table"}),
+        (TABLE_B + np.array([0, 0, BOTTOM_THICKNESS]), TABLE_B, "bowl", "table", {"pineapple-bowl-table"}),
     ],
 )
 def test_locations_and_preconditions(world, fruit, bowl, fruit_loc, bowl_loc, available):
@@ -62,7 +62,7 @@ def test_success_requires_target_and_undisturbed_others(world):
     world.reset({"pineapple": (SHELF_F, 0.0), "bowl": (TABLE_B, 0.0)})
     ok, reason = tasks.evaluate(world, "pineapple-table-shelf", start)
     assert ok, reason
-    world.reset({"pineapple": (SHELF_F, 0.0), "bowl": (TABLE_B + [0.0, -0.12, 0.0], 0.0)})
+    world.reset({"pineapple": (SHELF_F, 0.0), "bowl": (TABLE_B + np.array([0.0, -0.12, 0.0]), 0.0)})
     ok, reason = tasks.evaluate(world, "pineapple-table-shelf", start)
     assert not ok and "bowl was disturbed" in reason
 
@@ -73,7 +73,7 @@ def test_container_tasks_need_an_upright_bowl(world):
     world.reset({"pineapple": (TABLE_F, 0.0), "bowl": (SHELF_B, 0.0)})
     assert tasks.success(world, "bowl-table-shelf", start)
     flipped = np.array([0.0, 1.0, 0.0, 0.0])  # upside down
-    world.set_object_pose("bowl", SHELF_B + [0, 0, 0.07], quat=flipped)
+    world.set_object_pose("bowl", SHELF_B + np.array([0, 0, 0.07]), quat=flipped)
     world.step(world.hold_action())
     assert not tasks.success(world, "bowl-table-shelf", start)
     assert "not upright" in tasks.needs_intervention(world)

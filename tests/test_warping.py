@@ -1,3 +1,5 @@
+from itertools import pairwise
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -75,7 +77,7 @@ def test_retiming_keeps_speed_and_toggles(d1, d2):
     # mean speed per segment matches the demo's within discretisation
     cuts = [0, *idx, len(acts) - 1]
     new_cuts = [0, *res.waypoint_idx, len(res.actions) - 1]
-    for (a, b), (na, nb) in zip(zip(cuts, cuts[1:]), zip(new_cuts, new_cuts[1:]), strict=True):
+    for (a, b), (na, nb) in zip(pairwise(cuts), pairwise(new_cuts), strict=True):
         demo_speed = arc_length(acts[a : b + 1, :3])[-1] / (b - a)
         new_speed = arc_length(res.actions[na : nb + 1, :3])[-1] / (nb - na)
         warped_len = arc_length(plain.actions[a : b + 1, :3])[-1]

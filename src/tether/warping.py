@@ -13,6 +13,7 @@ demo arc length), and the new steps follow the demo's distribution of progress a
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -42,12 +43,12 @@ def interpolation_alpha(points: ArrayLike, start: ArrayLike, end: ArrayLike) -> 
 def segment_bounds(n: int, waypoint_idx: ArrayLike) -> list[tuple[int, int]]:
     """Inclusive index ranges of the segments start→w1, …, wT→end (neighbours share an end)."""
     idx = [int(i) for i in np.asarray(waypoint_idx, int)]
-    if any(b <= a for a, b in zip(idx, idx[1:], strict=False)):
+    if any(b <= a for a, b in pairwise(idx)):
         raise ValueError(f"waypoint indices must increase strictly, got {idx}")
     if idx and (idx[0] <= 0 or idx[-1] >= n - 1):
         raise ValueError(f"waypoint indices must lie strictly inside [0, {n - 1}], got {idx}")
     cuts = [0, *idx, n - 1]
-    return list(zip(cuts[:-1], cuts[1:], strict=True))
+    return list(pairwise(cuts))
 
 
 def warp_positions(

@@ -11,18 +11,18 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from dataclasses import dataclass  # noqa: E402
+from dataclasses import dataclass
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from numpy.typing import NDArray  # noqa: E402
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
 
-from tether.errors import SimError  # noqa: E402
-from tether.geometry import CameraCalibration, intrinsics_from_fovy  # noqa: E402
-from tether.sim import robot  # noqa: E402
-from tether.sim.config import SceneConfig, load_config  # noqa: E402
-from tether.sim.ik import TcpIK  # noqa: E402
-from tether.sim.scene import BOTTOM_THICKNESS, build_mjcf  # noqa: E402
+from tether.errors import SimError
+from tether.geometry import CameraCalibration, intrinsics_from_fovy
+from tether.sim import robot
+from tether.sim.config import SceneConfig, load_config
+from tether.sim.ik import TcpIK
+from tether.sim.scene import BOTTOM_THICKNESS, build_mjcf
 
 _MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
 
