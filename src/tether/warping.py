@@ -45,8 +45,8 @@ def segment_bounds(n: int, waypoint_idx: ArrayLike) -> list[tuple[int, int]]:
     idx = [int(i) for i in np.asarray(waypoint_idx, int)]
     if any(b <= a for a, b in pairwise(idx)):
         raise ValueError(f"waypoint indices must increase strictly, got {idx}")
-    if idx and (idx[0] <= 0 or idx[-1] >= n - 1):
-        raise ValueError(f"waypoint indices must lie strictly inside [0, {n - 1}], got {idx}")
+    if idx and (idx[0] <= 0 or idx[-1] > n - 1):
+        raise ValueError(f"waypoint indices must lie in [1, {n - 1}], got {idx}")
     cuts = [0, *idx, n - 1]
     return list(pairwise(cuts))
 
@@ -84,7 +84,7 @@ def arc_length(path: ArrayLike) -> FloatArray:
     return np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))]
 
 
-def _retime_segment(
+def retime_segment(
     demo: FloatArray, warped: FloatArray, quats: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """Resample one warped segment so it moves at the demo's speed. Ends are kept exactly."""
@@ -132,7 +132,7 @@ def warp_trajectory(
     wp: list[int] = []
     bounds = segment_bounds(len(acts), idx)
     for s, (a, b) in enumerate(bounds):
-        pos, quat = _retime_segment(acts[a : b + 1, :3], warped[a : b + 1], acts[a : b + 1, 3:7])
+        pos, quat = retime_segment(acts[a : b + 1, :3], warped[a : b + 1], acts[a : b + 1, 3:7])
         # rows a..b-1 hold the segment's gripper value; row b (a waypoint) already the next one
         grip = np.full(len(pos), acts[a, 7])
         grip[-1] = acts[b, 7]

@@ -48,13 +48,11 @@ def execute(
         return None, ok
     meta = {
         "variant": world.variant,
+        "roles": {"fruit": world.fruit, "container": world.container},
         "initial_objects": {
             n: {"position": p.position.tolist(), "quat": p.quat.tolist()} for n, p in start.items()
         },
-        "final_objects": {
-            n: {"position": p.position.tolist(), "quat": p.quat.tolist()}
-            for n, p in world.object_poses().items()
-        },
+        "final_objects": world.object_state(),
         **(metadata or {}),
     }
     ep = Episode(

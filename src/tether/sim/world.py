@@ -137,6 +137,32 @@ class SimWorld:
                 self._physics()
         self.time_steps = 0
 
+    def get_state(self) -> dict[str, NDArray[np.float64]]:
+        """A copy of everything needed to put the simulation back exactly as it is now."""
+        d = self.data
+        return {"qpos": d.qpos.copy(), "qvel": d.qvel.copy(), "ctrl": d.ctrl.copy(),
+                "act": d.act.copy(), "time": np.array([d.time])}
+
+    def set_state(self, state: dict[str, NDArray[np.float64]]) -> None:
+        d = self.data
+        d.qpos[:], d.qvel[:], d.ctrl[:] = state["qpos"], state["qvel"], state["ctrl"]
+        if d.act.size:
+            d.act[:] = state["act"]
+        d.time = float(state["time"][0])
+        mujoco.mj_forward(self.model, d)
+
+    def object_state(self) -> dict[str, dict[str, list[float]]]:
+        """Object poses as plain lists: what a recorded episode stores as its scene state."""
+        return {n: {"position": p.position.tolist(), "quat": p.quat.tolist()}
+                for n, p in self.object_poses().items()}
+
+    def pose_objects(self, objects: dict[str, dict[str, list[float]]]) -> None:
+        """Place objects at recorded poses (robot untouched) without stepping physics."""
+        for name, pose in objects.items():
+            if name in self._obj_qadr:
+                self.set_object_pose(name, pose["position"], quat=np.asarray(pose["quat"], float))
+        mujoco.mj_forward(self.model, self.data)
+
     # --- control -----------------------------------------------------------------------------
 
     def _physics(self) -> None:

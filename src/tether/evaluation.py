@@ -1,0 +1,209 @@
+"""Evaluating a policy in simulation: seeded trials, success from the simulator's predicates.
+
+Trial scenes are drawn from seeds disjoint from the demos' (the demo recorder seeds with the task
+name; trials seed with a fixed salt), laid out for the task's precondition, optionally with a
+semantic variant (apple, strawberry, basket, cup) swapped in.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tether.baselines import pose_oracle_targets, pose_warp, waypoint_transforms
+from tether.correspondence.base import Matcher
+from tether.errors import TetherError
+from tether.policy import NoFeasibleDemoError, Plan, PolicyConfig, TetherPolicy, observe
+from tether.safety import SafetyLimits
+from tether.sim.config import SceneConfig, load_config
+from tether.sim.layout import sample_layout
+from tether.sim.rollout import execute
+from tether.sim.tasks import evaluate as evaluate_task
+from tether.sim.tasks import get_task
+from tether.sim.world import SimWorld
+from tether.summary import DemoSummary, load_summaries
+
+POLICIES = ("tether", "replay", "pose-oracle")
+TRIAL_SALT = 7919
+
+
+def trial_rng(seed: int, trial: int) -> np.random.Generator:
+    return np.random.default_rng([seed, TRIAL_SALT, trial])
+
+
+def make_matcher(name: str, world: SimWorld, **kwargs: Any) -> Matcher:
+    """A correspondence backend by name; ``oracle`` reads this world's state."""
+    if name == "oracle":
+        from tether.correspondence.oracle import OracleMatcher
+
+        return OracleMatcher(world)
+    from tether.correspondence.registry import make_matcher as make
+
+    return make(name, **kwargs)
+
+
+@dataclass
+class TrialResult:
+    trial: int
+    success: bool
+    infeasible: bool
+    reason: str
+    source: int | None
+    decision_s: float
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class EvalResult:
+    task: str
+    policy: str
+    correspondence: str
+    num_demos: int
+    variant: str
+    trials: int
+    successes: int
+    infeasible: int
+    mean_decision_s: float
+    results: list[TrialResult] = field(default_factory=list)
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.trials if self.trials else 0.0
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "task": self.task,
+            "policy": self.policy,
+            "correspondence": self.correspondence,
+            "num_demos": self.num_demos,
+            "variant": self.variant,
+            "trials": self.trials,
+            "successes": self.successes,
+            "success_rate": self.success_rate,
+            "infeasible": self.infeasible,
+            "mean_decision_s": self.mean_decision_s,
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**self.summary(), "results": [asdict(r) for r in self.results]}
+
+
+class PolicyRunner:
+    """Turns an observation into a plan with one of the policies (tether or a baseline)."""
+
+    def __init__(self, policy: str, demos: list[DemoSummary], world: SimWorld, matcher: Matcher | None,
+                 config: PolicyConfig) -> None:
+        if policy not in POLICIES:
+            raise TetherError(f"unknown policy {policy!r}; choose one of {', '.join(POLICIES)}")
+        self.policy = policy
+        self.world = world
+        self.demos = demos
+        self.tether = TetherPolicy(demos, matcher, config) if matcher is not None else None
+        self.config = config
+
+    def plan(self, candidates: list[int] | None = None) -> Plan:
+        obs = observe(self.world, self.config.cameras)
+        if self.policy == "tether":
+            assert self.tether is not None
+            return self.tether.plan(obs, candidates)
+        if self.policy == "replay":
+            assert self.tether is not None
+            diags, clock = self.tether.assess(obs, candidates)
+            feasible = [g for g in diags if g.feasible]
+            if not feasible:
+                raise NoFeasibleDemoError("no feasible demo to replay", diags)
+            best = min(feasible, key=lambda g: g.score)
+            demo = next(d for d in self.demos if d.episode == best.episode)
+            return Plan(demo.actions.copy(), demo.episode, demo.waypoint_idx, demo.waypoints, diags, clock)
+        # pose-oracle
+        t0 = time.perf_counter()
+        now = self.world.object_state()
+        roles = {"fruit": self.world.fruit, "container": self.world.container}
+        pool = [d for d in self.demos if candidates is None or d.episode in set(candidates)]
+        scored = []
+        for d in pool:
+            T = waypoint_transforms(d, now, roles)
+            targets = pose_oracle_targets(d, T)
+            scored.append((float(np.linalg.norm(d.waypoints - targets, axis=1).sum()), d, T, targets))
+        _, d, T, targets = min(scored, key=lambda x: x[0])
+        actions = pose_warp(d.actions, d.waypoint_idx, T, retime=self.config.retime)
+        return Plan(actions, d.episode, d.waypoint_idx, targets, [],
+                    {"matching": 0.0, "triangulation": 0.0, "warping": time.perf_counter() - t0})
+
+
+def evaluate_policy(
+    task: str,
+    demos: str | Path,
+    *,
+    trials: int = 20,
+    seed: int = 0,
+    policy: str = "tether",
+    correspondence: str = "oracle",
+    num_demos: int = 10,
+    variant: str | None = None,
+    config: SceneConfig | None = None,
+    record_dir: str | Path | None = None,
+    progress: Callable[[TrialResult], None] | None = None,
+    matcher_kwargs: dict[str, Any] | None = None,
+) -> EvalResult:
+    """Run ``trials`` seeded rollouts of a policy and count successes from the predicates."""
+    get_task(task)
+    summaries = load_summaries(demos, task, limit=num_demos)
+    if not summaries:
+        raise TetherError(f"{demos}: no successful demos of task {task!r}")
+    cfg = config or load_config()
+    world = SimWorld(cfg, variant=variant)
+    limits = SafetyLimits(workspace_min=cfg.workspace_min, workspace_max=cfg.workspace_max)
+    pconf = PolicyConfig(limits=limits, control_hz=cfg.control_hz)
+    needs_matcher = policy in ("tether", "replay")
+    matcher = make_matcher(correspondence, world, **(matcher_kwargs or {})) if needs_matcher else None
+    runner = PolicyRunner(policy, summaries, world, matcher, pconf)
+    ds_out = None
+    if record_dir is not None:
+        from tether.sim.demos import open_or_create
+
+        ds_out = open_or_create(record_dir, world)
+    result = EvalResult(task, policy, correspondence if needs_matcher else "none", len(summaries),
+                        variant or "default", trials, 0, 0, 0.0)
+    try:
+        for trial in range(trials):
+            world.reset(sample_layout(world, trial_rng(seed, trial), task))
+            t0 = time.perf_counter()
+            try:
+                plan = runner.plan()
+            except NoFeasibleDemoError as exc:
+                r = TrialResult(trial, False, True, str(exc), None, time.perf_counter() - t0)
+            else:
+                decision = time.perf_counter() - t0
+                start = world.object_poses()
+                ep, _ = execute(world, plan.actions, task, record=ds_out is not None,
+                                metadata={"source": policy, "source_episode": plan.source,
+                                          "trial": trial, "seed": seed})
+                ok, reason = evaluate_task(world, task, start)
+                if ds_out is not None and ep is not None:
+                    ds_out.append(ep)
+                r = TrialResult(trial, ok, False, reason, plan.source, decision, plan.timings)
+            result.results.append(r)
+            result.successes += int(r.success)
+            result.infeasible += int(r.infeasible)
+            if progress is not None:
+                progress(r)
+    finally:
+        world.close()
+    times = [r.decision_s for r in result.results if not r.infeasible] or [0.0]
+    result.mean_decision_s = float(np.mean(times))
+    return result
+
+
+def latency_split(result: EvalResult) -> dict[str, float]:
+    """Mean seconds per decision spent matching, triangulating and warping."""
+    rows = [r.timings for r in result.results if r.timings]
+    keys = ("matching", "triangulation", "warping")
+    return {k: float(np.mean([t.get(k, 0.0) for t in rows])) if rows else 0.0 for k in keys}
+
+
