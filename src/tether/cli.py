@@ -152,6 +152,67 @@ def demos_view(
         _fail(exc)
 
 
+@app.command("eval")
+def eval_cmd(
+    task: Annotated[str, typer.Option("--task")],
+    demos: Annotated[Path, typer.Option("--demos", help="Dataset with demos of the task.")],
+    trials: Annotated[int, typer.Option("--trials")] = 20,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    policy: Annotated[str, typer.Option("--policy", help="tether, replay or pose-oracle")] = "tether",
+    correspondence: Annotated[str, typer.Option("--correspondence")] = "oracle",
+    num_demos: Annotated[int, typer.Option("--num-demos")] = 10,
+    variant: VariantOpt = None,
+    config: ConfigOpt = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
+) -> None:
+    """Evaluate a policy over seeded trials; success from the simulator's predicates."""
+    try:
+        from tether.evaluation import evaluate_policy
+
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                      TextColumn("{task.fields[status]}"), TimeElapsedColumn(), console=console) as bar:
+            tid = bar.add_task(f"{policy} {task}", total=trials, status="")
+            wins = [0]
+
+            def on_trial(r) -> None:
+                wins[0] += int(r.success)
+                bar.update(tid, advance=1, status=f"{wins[0]} successes")
+
+            res = evaluate_policy(task, demos, trials=trials, seed=seed, policy=policy,
+                                  correspondence=correspondence, num_demos=num_demos, variant=variant,
+                                  config=_load(config), progress=on_trial)
+        s = res.summary()
+        console.print(f"{s['successes']}/{s['trials']} successes ({s['success_rate']:.0%}), "
+                      f"{s['infeasible']} infeasible, {s['mean_decision_s']:.2f} s per decision")
+        if as_json:
+            print(json.dumps(s))
+    except TetherError as exc:
+        _fail(exc)
+
+
+@app.command("run")
+def run_cmd(
+    task: Annotated[str, typer.Option("--task")],
+    demos: Annotated[Path, typer.Option("--demos")],
+    out: Annotated[Path, typer.Option("--out")],
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    correspondence: Annotated[str, typer.Option("--correspondence")] = "oracle",
+    variant: VariantOpt = None,
+    config: ConfigOpt = None,
+) -> None:
+    """One warped rollout with its pictures (correspondences, 3-D paths, rollout sheet and video)."""
+    try:
+        from tether.evaluation import run_with_pictures
+
+        rep = run_with_pictures(task, demos, out, seed=seed, correspondence=correspondence,
+                                variant=variant, config=_load(config))
+        (out / "report.json").write_text(json.dumps(rep, indent=2, default=float))
+        status = "success" if rep.get("success") else f"failure ({rep.get('reason')})"
+        console.print(f"{task}: {status}; pictures in {out}")
+    except TetherError as exc:
+        _fail(exc)
+
+
 @app.command("quickstart")
 def quickstart(
     out: Annotated[Path, typer.Option("--out")] = Path("runs/default"),

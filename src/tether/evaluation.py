@@ -207,3 +207,73 @@ def latency_split(result: EvalResult) -> dict[str, float]:
     return {k: float(np.mean([t.get(k, 0.0) for t in rows])) if rows else 0.0 for k in keys}
 
 
+
+
+def run_with_pictures(
+    task: str,
+    demos: str | Path,
+    out: str | Path,
+    *,
+    seed: int = 0,
+    correspondence: str = "oracle",
+    num_demos: int = 10,
+    variant: str | None = None,
+    config: SceneConfig | None = None,
+    video: bool = True,
+) -> dict[str, Any]:
+    """One Tether rollout with the pictures a person wants: correspondences, 3-D paths, rollout."""
+    from tether.viz import contact_sheet, correspondence_figure, save_image, save_video, trajectory_figure
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summaries = load_summaries(demos, task, limit=num_demos)
+    if not summaries:
+        raise TetherError(f"{demos}: no successful demos of task {task!r}")
+    cfg = config or load_config()
+    world = SimWorld(cfg, variant=variant)
+    try:
+        limits = SafetyLimits(workspace_min=cfg.workspace_min, workspace_max=cfg.workspace_max)
+        policy = TetherPolicy(summaries, make_matcher(correspondence, world),
+                              PolicyConfig(limits=limits, control_hz=cfg.control_hz))
+        world.reset(sample_layout(world, trial_rng(seed, 0), task))
+        obs = observe(world)
+        report: dict[str, Any] = {"task": task, "seed": seed, "correspondence": correspondence,
+                                  "variant": variant or "default"}
+        try:
+            plan = policy.plan(obs)
+        except NoFeasibleDemoError as exc:
+            report.update(success=False, infeasible=True, reason=str(exc))
+            best = None
+            diags = exc.diagnostics
+        else:
+            best = next(d for d in summaries if d.episode == plan.source)
+            diags = plan.diagnostics
+        shown = best or summaries[0]
+        g = next(x for x in diags if x.episode == shown.episode)
+        fig = correspondence_figure(
+            shown.images, shown.keypoints, {c: v.image for c, v in obs.items()},
+            {c: m.pixels for c, m in g.matches.items()}, {c: m.confidence for c, m in g.matches.items()},
+            title=f"demo {shown.episode} -> scene ({correspondence}); score {g.score:.3f} m",
+        )
+        save_image(out / "correspondences.png", fig)
+        report["demos"] = [
+            {"episode": x.episode, "feasible": x.feasible, "reason": x.reason, "score": x.score,
+             "ray_gaps": x.gaps.tolist(), "targets": x.targets.tolist()}
+            for x in diags
+        ]
+        if best is not None:
+            trajectory_figure(best.actions, plan.actions, best.waypoints, plan.targets,
+                              out / "trajectory.png", title=f"{task}: demo {best.episode} warped")
+            start = world.object_poses()
+            ep, _ = execute(world, plan.actions, task, metadata={"source": "tether"})
+            ok, reason = evaluate_task(world, task, start)
+            assert ep is not None
+            ep.success = ok
+            save_image(out / "rollout.png", contact_sheet(ep))
+            if video:
+                save_video(out / "rollout.mp4", ep)
+            report.update(success=ok, infeasible=False, reason=reason, source=plan.source,
+                          timings=plan.timings)
+        return report
+    finally:
+        world.close()

@@ -77,3 +77,79 @@ def save_video(path: str | Path, episode: Episode, cameras: list[str] | None = N
                 frame = frame[:, :-1]
             writer.append_data(frame)
     return path
+
+
+_COLORS = [(230, 25, 75), (60, 180, 75), (255, 225, 25), (0, 130, 200), (245, 130, 48),
+           (145, 30, 180), (70, 240, 240), (240, 50, 230)]
+
+
+def correspondence_figure(
+    demo_images: dict[str, NDArray[np.uint8]],
+    demo_keypoints: dict[str, NDArray[np.float64]],
+    scene_images: dict[str, NDArray[np.uint8]],
+    scene_pixels: dict[str, NDArray[np.float64]],
+    confidence: dict[str, NDArray[np.float64]] | None = None,
+    title: str = "",
+) -> NDArray[np.uint8]:
+    """Per camera: the demo image with its keypoints beside the scene image with their matches,
+    joined by lines (as in the paper's appendix figures). Low-confidence matches are hollow."""
+    rows = []
+    for cam in demo_images:
+        a, b = demo_images[cam].copy(), scene_images[cam].copy()
+        h = max(a.shape[0], b.shape[0])
+        canvas = np.zeros((h, a.shape[1] + b.shape[1], 3), np.uint8)
+        canvas[: a.shape[0], : a.shape[1]] = a
+        canvas[: b.shape[0], a.shape[1] :] = b
+        conf = confidence[cam] if confidence else np.ones(len(demo_keypoints[cam]))
+        for k, (p, q) in enumerate(zip(demo_keypoints[cam], scene_pixels[cam], strict=True)):
+            col = _COLORS[k % len(_COLORS)]
+            p_i = (int(round(p[0])), int(round(p[1])))
+            q_i = (int(round(q[0])) + a.shape[1], int(round(q[1])))
+            cv2.line(canvas, p_i, q_i, col, 1, cv2.LINE_AA)
+            cv2.circle(canvas, p_i, 6, col, 2, cv2.LINE_AA)
+            cv2.circle(canvas, q_i, 6, col, -1 if conf[k] > 0.5 else 2, cv2.LINE_AA)
+            cv2.putText(canvas, str(k), (p_i[0] + 7, p_i[1] - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.45, col, 1)
+        rows.append(_label(_label(canvas, f"{cam}: demo"), ""))
+        cv2.putText(rows[-1], f"{cam}: scene", (a.shape[1] + 6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
+                    (255, 255, 255), 1, cv2.LINE_AA)
+    out = np.vstack(rows)
+    if title:
+        banner = np.full((26, out.shape[1], 3), 30, np.uint8)
+        cv2.putText(banner, title, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+        out = np.vstack([banner, out])
+    return out
+
+
+def trajectory_figure(
+    source: NDArray[np.float64],
+    warped: NDArray[np.float64],
+    waypoints: NDArray[np.float64],
+    targets: NDArray[np.float64],
+    path: str | Path,
+    title: str = "",
+) -> Path:
+    """Source vs warped TCP path in 3-D with the waypoints and their targets."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(*source[:, :3].T, color="tab:red", lw=1.5, label="source demo")
+    ax.plot(*warped[:, :3].T, color="tab:blue", lw=1.5, label="warped plan")
+    ax.scatter(*waypoints.T, color="tab:red", s=40, marker="o", label="demo waypoints W")
+    ax.scatter(*targets.T, color="tab:blue", s=60, marker="*", label="target waypoints W̃")
+    for w, t in zip(waypoints, targets, strict=True):
+        ax.plot(*np.c_[w, t], color="gray", ls="--", lw=0.8)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(title or "trajectory warping")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
