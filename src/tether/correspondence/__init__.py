@@ -1,5 +1,5 @@
 """Correspondence backends behind one :class:`~tether.correspondence.base.Matcher` interface."""
 
-from tether.correspondence.base import MatchResult, Matcher, View
+from tether.correspondence.base import Matcher, MatchResult, View
 
 __all__ = ["MatchResult", "Matcher", "View"]

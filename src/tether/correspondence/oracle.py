@@ -5,6 +5,12 @@ pixel to the 3-D surface point it shows, moves that point with the body it lies 
 rigidly between the two scenes; the table, shelf and robot do not), projects it into the target
 camera, and checks the target depth there: a point hidden behind something gets confidence 0.
 Objects are paired by role (fruit, container), so a pineapple demo maps onto an apple scene.
+
+Rotationally symmetric objects (fruit, bowl, cup: any turn about their axis; basket and boxes:
+quarter turns) have no "same point" after a turn, and a camera sees the same spot again. The
+oracle therefore moves points with the object's motion *modulo its symmetry*: the part of the
+turn about the object's own axis that the symmetry absorbs is dropped. That is the answer a
+perfect appearance matcher gives, and the right one for grasping a symmetric object.
 """
 
 from __future__ import annotations
@@ -19,6 +25,31 @@ from tether.errors import SimError
 from tether.geometry import CameraCalibration, project
 from tether.sim import robot
 from tether.sim.world import SimWorld
+
+SYMMETRY_ORDER = {"pineapple": 0, "round_fruit": 0, "bowl": 0, "cup": 0, "basket": 4, "box": 4}
+
+
+def _yaw_of(R: NDArray[np.float64]) -> float:
+    return float(np.arctan2(R[1, 0], R[0, 0]))
+
+
+def _rot_z(a: float) -> NDArray[np.float64]:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def symmetric_target_rotation(Rs: NDArray[np.float64], Rt: NDArray[np.float64], order: int
+                              ) -> NDArray[np.float64]:
+    """The target orientation closest to the source's that the symmetry makes equivalent to Rt.
+
+    ``order`` 0 means any turn about the body z axis is a symmetry; n > 0 means turns by 2π/n.
+    """
+    # body-frame turn about z that takes Rt's heading back towards Rs's
+    dyaw = _yaw_of(Rs) - _yaw_of(Rt)
+    if order > 0:
+        step = 2 * np.pi / order
+        dyaw = step * np.round(dyaw / step)
+    return Rt @ _rot_z(dyaw)
 
 
 def _quat_to_mat(q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -98,6 +129,9 @@ class OracleMatcher:
             if body in src_objs and body in tgt_objs:
                 ps, Rs = np.asarray(src_objs[body]["position"]), _quat_to_mat(src_objs[body]["quat"])
                 pt, Rt = np.asarray(tgt_objs[body]["position"]), _quat_to_mat(tgt_objs[body]["quat"])
+                order = SYMMETRY_ORDER.get(w.config.objects[body].kind, 1)
+                if order != 1:
+                    Rt = symmetric_target_rotation(Rs, Rt, order)
                 moved[k] = Rt @ (Rs.T @ (X[k] - ps)) + pt
         uv, zt = project(target.calibration, moved)
         ok = inside(uv, target) & (zt > 0) & (geoms >= 0)

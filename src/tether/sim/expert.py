@@ -14,12 +14,18 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
-from tether.sim.layout import footprint, sample_free_xy
+from tether.sim.layout import LEVEL_YAW_OFFSET, footprint, level_corridor_gap, sample_free_xy
 from tether.sim.scene import WALL_THICKNESS
 from tether.sim.tasks import get_task
 from tether.sim.world import SimWorld
 
 OPEN, CLOSED = 0.0, 1.0
+# Level grasps start from a level hand here, in free space between table and shelf.
+LEVEL_READY = np.array([0.50, 0.20, 0.30])
+TURN_POS = np.array([0.42, 0.10, 0.36])
+# Half-way orientation of the half turn from fingers-down (home) to level: left to slerp, the
+# turn's direction is a rounding accident, and one direction drives the IK onto joint limits.
+TURN_MID = np.array([0.5, np.sqrt(0.5), 0.5, 0.0])
 
 
 def orientation(yaw: float, pitch: float, roll: float = 0.0) -> NDArray[np.float64]:
@@ -150,11 +156,12 @@ class ScriptedExpert:
         body_h = obj.height * (0.78 if obj.kind == "pineapple" else 1.0)
         return float(np.clip(body_h * 0.6 + style.grasp_dz, 0.012, body_h))
 
-    def _level_grasp_height(self, style: ExpertStyle) -> float:
+    def _level_grasp_height(self, style: ExpertStyle | None) -> float:
         """Level grasps hold the fruit high: the wrist (4.5 cm radius) must clear the board."""
         obj = self.world.config.objects[self.world.fruit]
         body_h = obj.height * (0.78 if obj.kind == "pineapple" else 1.0)
-        return float(np.clip(body_h * 0.78 + abs(style.grasp_dz), 0.012, body_h))
+        dz = 0.0 if style is None else abs(style.grasp_dz)
+        return float(np.clip(body_h * 0.78 + dz, 0.012, body_h))
 
     def _topdown_yaw(self, style: ExpertStyle, base: float | None = None) -> float:
         y = self.rng.uniform(-np.pi / 3, np.pi / 3) if base is None else base
@@ -187,21 +194,44 @@ class ScriptedExpert:
             Keyframe(np.r_[target[:2], hover], q, OPEN),
         ]
 
+    def _level_turn(self) -> list[Keyframe]:
+        """Turn the hand level in free space, always the same way round (see ``TURN_MID``)."""
+        return [Keyframe(TURN_POS, TURN_MID, OPEN), Keyframe(LEVEL_READY, horizontal(0.0), OPEN)]
+
+    def _level_yaw(self, target: NDArray, lo: float, hi: float, cap: float = np.inf) -> float:
+        """The clearest level approach yaw ``bearing - [lo, hi]`` deg (at most ``cap``) to target.
+
+        Approaching a little clockwise of the target's bearing keeps the Panda's wrist (joint 5)
+        off its limit; pointing straight along the bearing needs a wrist flip it cannot make.
+        """
+        bearing = float(np.arctan2(target[1], target[0]))
+        offs = np.deg2rad(self.rng.uniform(lo, hi) + np.arange(0.0, hi - lo + 0.1, 2.5))
+        offs = np.where(offs > np.deg2rad(hi), offs - np.deg2rad(hi - lo), offs)
+        yaws = [min(bearing - o, cap) for o in offs]
+        # the first (random) candidate wins unless another corridor is clearer by 2 cm
+        clear = [self._corridor_clearance(target, y) for y in yaws]
+        best = int(np.argmax(clear))
+        return yaws[0] if clear[0] > min(clear[best] - 0.02, 0.03) else yaws[best]
+
+    def _shelf_yaw(self, target: NDArray) -> float:
+        return self._level_yaw(target, 18.0, 30.0, cap=np.deg2rad(10.0))
+
+    def _table_yaw(self, target: NDArray) -> float:
+        return self._level_yaw(target, *LEVEL_YAW_OFFSET)
+
     def _horizontal_pick(self, style: ExpertStyle, on_shelf: bool) -> list[Keyframe]:
         w = self.world
         f = w.object_pose(w.fruit).position
         tilt = 0.0 if on_shelf else style.tilt
-        yaw = (0.0 if on_shelf else self._clear_approach_yaw(f)) + style.yaw_noise * 0.5
+        yaw = self._shelf_yaw(f) if on_shelf else self._table_yaw(f)
         q = horizontal(yaw, tilt)
         a = approach_axis(q)
+        flat = np.r_[a[:2], 0.0] / np.linalg.norm(a[:2])
         zg = f[2] + self._level_grasp_height(style)
         grasp = np.r_[f[:2], zg] + a * 0.004
-        pre = grasp - a * (style.approach + 0.04)
+        pre = grasp - flat * (style.approach + 0.04)
         lift = grasp + np.array([0, 0, 0.02 if on_shelf else 0.10 + style.carry_lift])
-        # turn the hand level away from the shelf, then come in
-        ready = np.array([0.46, 0.5 * pre[1], max(pre[2] + 0.06, 0.24)])
-        keys = [
-            Keyframe(ready, q, OPEN),
+        keys = self._level_turn() + [
             Keyframe(pre + np.array([0, 0, 0.06]) + self._noise(style), q, OPEN),
             Keyframe(pre, q, OPEN),
             Keyframe(grasp, q, OPEN),
@@ -209,60 +239,57 @@ class ScriptedExpert:
             Keyframe(lift, q, CLOSED),
         ]
         if on_shelf:
-            out = lift.copy()
-            out[0] = w.config.shelf.front_x - 0.10
-            keys.append(Keyframe(out, q, CLOSED))
+            # back out along the approach until the hand is clear of the shelf front
+            back = (lift[0] - (w.config.shelf.front_x - 0.10)) / max(flat[0], 0.5)
+            keys.append(Keyframe(lift - flat * back, q, CLOSED))
         return keys
 
-    def _corridor_clearance(self, target: NDArray, yaw: float) -> float:
-        """Free room (m) around the level hand's corridor to ``target`` along ``yaw``."""
+    def _corridor_clearance(self, target: NDArray, yaw: float, tilt: float = 0.0) -> float:
+        """Free room (m) around the level hand's way in to ``target`` along ``yaw``."""
         w = self.world
-        others = [(w.object_pose(n).position, footprint(w, n)) for n in w.object_names
-                  if n != w.fruit]
-        a = np.array([np.cos(yaw), np.sin(yaw)])
-        side = np.array([-a[1], a[0]])
-        pts = [target[:2] - a * s + side * o for s in np.linspace(0.04, 0.30, 8)
-               for o in (-0.1, 0.0, 0.1)]
-        return min((np.linalg.norm(p - c[:2]) - r for p in pts for c, r in others), default=1.0)
-
-    def _clear_approach_yaw(self, target: NDArray) -> float:
-        """The level approach direction (near radial) whose hand corridor is clearest."""
-        radial = float(np.arctan2(target[1], target[0]))
-        best, best_score = radial, -np.inf
-        for dyaw in np.deg2rad(np.arange(-45, 46, 5)):
-            # prefer radial when both are clear
-            score = self._corridor_clearance(target, radial + dyaw) - 0.002 * abs(np.rad2deg(dyaw))
-            if score > best_score:
-                best, best_score = radial + dyaw, score
-        return best
+        others = [n for n in w.object_names if n != w.fruit]
+        return level_corridor_gap(
+            target, yaw, [(w.object_pose(n).position, footprint(w, n)) for n in others],
+            hand_z=target[2] + self._level_grasp_height(None), tilt=tilt,
+            heights=[w.config.objects[n].height for n in others],
+        )
 
     def _fruit_table_shelf(self, style: ExpertStyle) -> list[Keyframe]:
         w = self.world
         target = self._free_spot("shelf", w.fruit)
         keys = self._horizontal_pick(style, on_shelf=False)
-        q = horizontal(style.yaw_noise * 0.5, 0.0)
+        q = horizontal(self._shelf_yaw(target), 0.0)
+        a = approach_axis(q)
         zg = target[2] + self._level_grasp_height(style) + 0.012
         carry_z = target[2] + self._level_grasp_height(style) + 0.05 + style.carry_lift * 0.5
-        front = w.config.shelf.front_x - 0.10
         place = np.r_[target[:2], zg]
+        # stand off in front of the shelf on the approach line, then slide in level
+        front = w.config.shelf.front_x - 0.10
+        stand = (target[0] - front) / a[0]
         keys += [
-            Keyframe(np.array([front, target[1], carry_z]) + self._noise(style), q, CLOSED),
+            Keyframe(np.r_[place[:2] - a[:2] * stand, carry_z] + self._noise(style), q, CLOSED),
             Keyframe(np.r_[target[:2], carry_z], q, CLOSED),
             Keyframe(place, q, CLOSED),
             Keyframe(place, q, OPEN, hold=0.4),
-            Keyframe(np.array([front - 0.03, target[1], zg + 0.02]), q, OPEN),
+            Keyframe(place - a * (stand + 0.03) + np.array([0, 0, 0.02]), q, OPEN),
         ]
         return keys
 
     def _fruit_shelf_table(self, style: ExpertStyle) -> list[Keyframe]:
-        # the fruit arrives level from the shelf (yaw ~ 0): pick a spot with a clear corridor
-        target = self._free_spot("table", self.world.fruit)
-        for _ in range(50):
-            if self._corridor_clearance(target, 0.0) > 0.02:
-                break
-            target = self._free_spot("table", self.world.fruit)
         keys = self._horizontal_pick(style, on_shelf=True)
-        q = keys[-1].quat
+        # a spot whose level corridor is clear of the bowl (else the clearest one seen)
+        best: tuple[float, NDArray, float] | None = None
+        for _ in range(60):
+            spot = self._free_spot("table", self.world.fruit)
+            yaw_s = self._table_yaw(spot)
+            clear = self._corridor_clearance(spot, yaw_s)
+            if best is None or clear > best[0]:
+                best = (clear, spot, yaw_s)
+            if clear > 0.03:
+                break
+        assert best is not None
+        _, target, yaw = best
+        q = horizontal(yaw, 0.0)
         a = approach_axis(q)
         zg = target[2] + self._level_grasp_height(style) + 0.01
         place = np.r_[target[:2], zg]

@@ -20,6 +20,37 @@ def footprint(world: SimWorld, name: str) -> float:
 # On the shelf the hand comes in level and is this wide (half, m): objects side by side there
 # need this much more room in y than their footprints, or the hand meets the neighbour.
 SHELF_HAND_HALF_WIDTH = 0.10
+# The expert's level approach to an object on the table points this far (deg) clockwise of the
+# object's bearing from the robot base (the Panda's wrist cannot take the straight bearing).
+LEVEL_YAW_OFFSET = (25.0, 45.0)
+
+
+def level_corridor_gap(target: np.ndarray, yaw: float, occupied: list[tuple[np.ndarray, float]],
+                       hand_z: float = 0.06, tilt: float = 0.0,
+                       heights: list[float] | None = None) -> float:
+    """Least gap (m) between a level hand coming to ``target`` along ``yaw`` and the occupants.
+
+    The hand (±0.1 m wide) sweeps the 0.3 m behind the fingertips while it slides in from its
+    stand-off, the wrist (±0.05 m) the next 0.12 m. With ``heights`` (occupant tops) parts that a
+    downward ``tilt`` lifts 1 cm above an occupant do not count.
+    """
+    a = np.array([np.cos(yaw), np.sin(yaw)])
+    side = np.array([-a[1], a[0]])
+    parts = [(d, o, 0.035) for d in np.linspace(0.03, 0.30, 10) for o in (-0.1, -0.05, 0, 0.05, 0.1)]
+    parts += [(d, o, 0.05) for d in np.linspace(0.32, 0.42, 4) for o in (-0.05, 0.0, 0.05)]
+    tops = heights if heights is not None else [np.inf] * len(occupied)
+    gaps = [float(np.linalg.norm(target[:2] - a * d + side * o - c[:2])) - r
+            for d, o, half in parts for (c, r), top in zip(occupied, tops, strict=True)
+            if hand_z + d * np.sin(tilt) - half < c[2] + top + 0.01]
+    return min(gaps, default=1.0)
+
+
+def level_approach_free(target: np.ndarray, occupied: list[tuple[np.ndarray, float]],
+                        gap: float = 0.01) -> bool:
+    """Whether some level approach yaw the expert may use reaches ``target`` past the occupants."""
+    bearing = float(np.arctan2(target[1], target[0]))
+    offs = np.deg2rad(np.arange(LEVEL_YAW_OFFSET[0], LEVEL_YAW_OFFSET[1] + 0.1, 5.0))
+    return any(level_corridor_gap(target, bearing - o, occupied) > gap for o in offs)
 
 
 def sample_free_xy(
@@ -92,6 +123,12 @@ def sample_layout(world: SimWorld, rng: np.random.Generator, task: str | None = 
             region = Region(x=region.x, y=(lo, lo + 0.05) if rng.random() < 0.5 else (hi - 0.05, hi))
         fxy = sample_free_xy(rng, region, footprint(world, fruit), occupied, sep,
                              lane=fruit_loc == "shelf")
+        if fruit_loc == "table" and shelf_target:
+            # it will be picked level: keep the container out of the hand's way in
+            for _ in range(100):
+                if level_approach_free(fxy, occupied):
+                    break
+                fxy = sample_free_xy(rng, region, footprint(world, fruit), occupied, sep)
         out[fruit] = (np.r_[fxy, surface_z[fruit_loc]], yaw())
         occupied.append((out[fruit][0], footprint(world, fruit)))
     for name in world.distractor_names:

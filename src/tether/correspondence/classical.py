@@ -1,0 +1,301 @@
+"""Weight-free keypoint matching with dense RootSIFT, restricted to what changed.
+
+Demo and scene images come from the same static camera, so most pixels are identical. Searching
+only where the two images differ is much cheaper and removes most far-off matches; a keypoint on
+something that did not change (a shelf board) maps to itself. Inside the changed region each query
+is matched by an upright RootSIFT descriptor of a fixed patch: a coarse dense grid first, then a
+step-1 refinement with a parabola fit, then a back-match into the source as a consistency check.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from tether.correspondence.base import MatchResult, View, check_pixels, inside
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+# OpenCV's SIFT descriptor spans 4 histogram bins of 3 * (size / 2) pixels each: 6 * size in all.
+_SIFT_SPAN_PER_SIZE = 6.0
+# Half-diagonal reach of the sampled window, as a multiple of the keypoint size.
+_SIFT_REACH_PER_SIZE = 1.5 * np.sqrt(2.0) * 2.5
+
+
+@dataclass(frozen=True)
+class ChangeMaskConfig:
+    """Where the source and target images differ, grown so whole patches around changes count."""
+
+    threshold: int = 10  # max abs channel difference (0-255) that counts as a change
+    dilation_px: float = 16.0  # at reference_width; about half the matching patch
+    reference_width: int = 640
+    max_fraction: float = 0.5  # above this the camera or lighting changed: do not restrict
+
+
+def change_mask(source: NDArray[np.uint8], target: NDArray[np.uint8],
+                cfg: ChangeMaskConfig) -> BoolArray | None:
+    """Dilated mask of pixels that differ, or None when it cannot restrict the search.
+
+    None means "search everywhere": the images differ in size (not the same camera), or so much
+    changed that the mask is no longer informative.
+    """
+    if source.shape != target.shape:
+        return None
+    diff = cv2.absdiff(source, target).max(axis=2)
+    changed = (diff > cfg.threshold).astype(np.uint8)
+    # isolated specks (noise, antialiasing) are not objects
+    changed = cv2.morphologyEx(changed, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    r = max(1, round(cfg.dilation_px * source.shape[1] / cfg.reference_width))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    mask = cv2.dilate(changed, kernel).astype(bool)
+    if mask.mean() > cfg.max_fraction:
+        return None
+    return mask
+
+
+@dataclass(frozen=True)
+class SiftConfig:
+    """Parameters of :class:`ClassicalMatcher`; pixel sizes are at ``reference_width``."""
+
+    patch_px: float = 32.0  # descriptor footprint
+    reference_width: int = 640
+    coarse_scale: float = 1.0  # image scale of the coarse pass (0.5 = half resolution)
+    coarse_step: int = 2  # grid step of the coarse pass, in coarse-image pixels
+    coarse_candidates: int = 2  # coarse peaks refined per query
+    refine_radius: int = 3  # full-resolution pixels around a coarse peak, searched at step 1
+    search_radius_fraction: float = 0.6  # max displacement, as a fraction of the image width
+    back_tolerance_px: float = 4.0  # a back-match further than this from the query is suspect
+    back_penalty: float = 0.25  # confidence factor for a failed back-match
+    change: ChangeMaskConfig = field(default_factory=ChangeMaskConfig)
+    use_change_mask: bool = True
+    color: str = "lab"  # "lab": describe lightness and both colour axes (3x cost); or "gray"
+
+
+def _channels(image: NDArray[np.uint8], mode: str) -> list[NDArray[np.uint8]]:
+    """Image planes to describe: grey alone, or CIELAB lightness and both colour axes."""
+    if mode == "gray":
+        return [cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)]
+    lab = cv2.cvtColor(image, cv2.COLOR_RGB2LAB)
+    return [np.ascontiguousarray(lab[..., i]) for i in range(3)]
+
+
+class _Level:
+    """One image at one scale, with the SIFT keypoint size and pyramid layer that fit the patch."""
+
+    def __init__(self, planes: list[NDArray[np.uint8]], scale: float, patch_px: float) -> None:
+        if scale != 1.0:
+            h, w = planes[0].shape
+            size = (max(8, round(w * scale)), max(8, round(h * scale)))
+            planes = [cv2.resize(p, size, interpolation=cv2.INTER_AREA) for p in planes]
+        self.planes = planes
+        self.shape: tuple[int, int] = planes[0].shape[:2]
+        self.scale = scale
+        self.size = patch_px * scale / _SIFT_SPAN_PER_SIZE
+        # OpenCV blurs pyramid layer l with sigma 1.6 * 2^(l/3); pick the one nearest size / 2
+        # (a keypoint's size is twice its scale), which keeps the similarity surface smooth.
+        self.layer = int(np.clip(round(3 * np.log2(max(self.size / 2, 1e-3) / 1.6)), 0, 3))
+        self.margin = int(np.ceil(_SIFT_REACH_PER_SIZE * self.size + 6 * 1.6 * 2 ** (self.layer / 3)))
+
+    def to_level(self, full_px: FloatArray) -> FloatArray:
+        return (full_px + 0.5) * self.scale - 0.5
+
+    def to_full(self, level_px: FloatArray) -> FloatArray:
+        return (level_px + 0.5) / self.scale - 0.5
+
+
+def _root_sift(sift: cv2.SIFT, level: _Level, pts: IntArray) -> NDArray[np.float32]:
+    """RootSIFT descriptors (unit L2 norm) at integer pixels of a level; one compute call.
+
+    The image is cropped to the points' bounding box plus the descriptor reach, because OpenCV
+    builds the Gaussian pyramid of the whole image it is given.
+    """
+    dim = 128 * len(level.planes)
+    if len(pts) == 0:
+        return np.zeros((0, dim), np.float32)
+    h, w = level.shape
+    m = level.margin
+    x0, y0 = max(0, int(pts[:, 0].min()) - m), max(0, int(pts[:, 1].min()) - m)
+    x1, y1 = min(w, int(pts[:, 0].max()) + m + 1), min(h, int(pts[:, 1].max()) + m + 1)
+    # octave 0 and a fixed layer: OpenCV then builds one octave instead of the full pyramid
+    octave = level.layer << 8
+    kps = [cv2.KeyPoint(float(u - x0), float(v - y0), level.size, 0.0, 0.0, octave)
+           for u, v in pts]
+    parts = []
+    for plane in level.planes:
+        crop = np.ascontiguousarray(plane[y0:y1, x0:x1])
+        out_kps, desc = sift.compute(crop, kps)
+        if desc is None or len(out_kps) != len(kps):
+            raise RuntimeError("OpenCV SIFT dropped keypoints; cannot align descriptors")
+        desc = desc.astype(np.float32)
+        desc /= desc.sum(axis=1, keepdims=True) + 1e-12
+        parts.append(np.sqrt(desc))
+    # each plane's RootSIFT has unit norm; the concatenation is rescaled to unit norm too
+    return np.concatenate(parts, axis=1) / np.float32(np.sqrt(len(parts)))
+
+
+def _parabola_offset(left: float, mid: float, right: float) -> float:
+    """Sub-pixel peak offset in [-0.5, 0.5] from three samples around a maximum."""
+    denom = left - 2.0 * mid + right
+    if denom >= 0.0:
+        return 0.0
+    return float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5))
+
+
+def _peaks(scores: FloatArray, pts: IntArray, n: int, min_sep: float) -> list[int]:
+    """Indices of up to ``n`` best scores that are at least ``min_sep`` apart."""
+    order = np.argsort(-scores)
+    chosen: list[int] = []
+    for i in order:
+        if len(chosen) == n:
+            break
+        if all(np.hypot(*(pts[i] - pts[j])) >= min_sep for j in chosen):
+            chosen.append(int(i))
+    return chosen
+
+
+class ClassicalMatcher:
+    """Dense RootSIFT matcher restricted to the changed region; weight-free and CPU-only."""
+
+    name = "sift"
+
+    def __init__(self, config: SiftConfig | None = None) -> None:
+        self.config = config or SiftConfig()
+        if self.config.coarse_step < 1 or self.config.refine_radius < 1:
+            raise ValueError("coarse_step and refine_radius must be >= 1")
+        if self.config.color not in ("lab", "gray"):
+            raise ValueError(f"color must be 'lab' or 'gray', got {self.config.color!r}")
+        if not 0.0 < self.config.coarse_scale <= 1.0:
+            raise ValueError("coarse_scale must be in (0, 1]")
+        self._sift = cv2.SIFT_create()
+
+    # --- one search direction ----------------------------------------------------------------
+
+    def _lattice(self, level: _Level, full_shape: tuple[int, int], centers: FloatArray,
+                 radius: float, region: BoolArray | None) -> tuple[IntArray, FloatArray]:
+        """Coarse grid points (level pixels, and full-resolution pixels) worth describing."""
+        h, w = level.shape
+        s = self.config.coarse_step
+        gx, gy = np.meshgrid(np.arange(0, w, s), np.arange(0, h, s))
+        lvl = np.column_stack([gx.ravel(), gy.ravel()]).astype(np.int64)
+        full = level.to_full(lvl.astype(np.float64))
+        fh, fw = full_shape
+        fi = np.clip(np.round(full).astype(np.int64), 0, [fw - 1, fh - 1])
+        keep = np.ones(len(lvl), bool)
+        if region is not None:
+            keep &= region[fi[:, 1], fi[:, 0]]
+        if np.isfinite(radius):
+            near = np.zeros(len(lvl), bool)
+            for c in centers:
+                near |= np.hypot(full[:, 0] - c[0], full[:, 1] - c[1]) <= radius
+            keep &= near
+        return lvl[keep], full[keep]
+
+    def _find(self, coarse: _Level, fine: _Level, centers: FloatArray, q_coarse: NDArray[np.float32],
+              q_fine: NDArray[np.float32], region: BoolArray | None,
+              radius: float) -> tuple[IntArray, FloatArray, FloatArray, NDArray[np.float32]]:
+        """Best match of each query descriptor near its centre.
+
+        Returns integer pixels, sub-pixel offsets, similarity in [0, 1] and the fine descriptor
+        at each integer match (for the back-match).
+        """
+        cfg = self.config
+        k = len(centers)
+        shape = fine.shape
+        lvl, full = self._lattice(coarse, shape, centers, radius, region)
+        d_coarse = _root_sift(self._sift, coarse, lvl)
+        sep = max(2.0, 0.5 * cfg.patch_px * shape[1] / cfg.reference_width)
+        starts: list[list[IntArray]] = []
+        for i in range(k):
+            sel = np.flatnonzero(np.hypot(*(full - centers[i]).T) <= radius)
+            if len(sel) == 0:  # nothing to search: stay put and let the fine pass decide
+                starts.append([np.round(centers[i]).astype(np.int64)])
+                continue
+            sims = d_coarse[sel] @ q_coarse[i]
+            best = _peaks(sims, full[sel], cfg.coarse_candidates, sep)
+            starts.append([np.round(full[sel[j]]).astype(np.int64) for j in best])
+        # one fine window per start, all described in a single call
+        r = cfg.refine_radius
+        oy, ox = np.mgrid[-r : r + 1, -r : r + 1]
+        offsets = np.column_stack([ox.ravel(), oy.ravel()]).astype(np.int64)
+        h, w = shape
+        windows = [np.clip(st + offsets, 0, [w - 1, h - 1]) for row in starts for st in row]
+        d_fine = _root_sift(self._sift, fine, np.concatenate(windows))
+        n_off = len(offsets)
+        best_px = np.zeros((k, 2), np.int64)
+        sub = np.zeros((k, 2))
+        score = np.zeros(k)
+        desc = np.zeros((k, d_fine.shape[1]), np.float32)
+        j = 0
+        for i, row in enumerate(starts):
+            best = -np.inf
+            for _ in row:
+                win, dw = windows[j], d_fine[j * n_off : (j + 1) * n_off]
+                j += 1
+                sims = (dw @ q_fine[i]).astype(np.float64)
+                a = int(np.argmax(sims))
+                if sims[a] <= best:
+                    continue
+                best = sims[a]
+                grid = sims.reshape(2 * r + 1, 2 * r + 1)
+                yy, xx = divmod(a, 2 * r + 1)
+                du = _parabola_offset(*grid[yy, xx - 1 : xx + 2]) if 0 < xx < 2 * r else 0.0
+                dv = _parabola_offset(*grid[yy - 1 : yy + 2, xx]) if 0 < yy < 2 * r else 0.0
+                score[i], best_px[i], sub[i], desc[i] = best, win[a], (du, dv), dw[a]
+        return best_px, sub, np.clip(score, 0.0, 1.0), desc
+
+    # --- the Matcher interface ---------------------------------------------------------------
+
+    def match(self, source: View, pixels: FloatArray, target: View) -> MatchResult:
+        """Where each source pixel went in the target; unchanged pixels map to themselves."""
+        cfg = self.config
+        px = check_pixels(pixels, source)
+        out = px.copy()
+        conf = np.zeros(len(px))
+        ok = inside(px, source)
+        if not ok.any():
+            return MatchResult(out, conf)
+        mask = change_mask(source.image, target.image, cfg.change) if cfg.use_change_mask else None
+        same_camera = source.image.shape == target.image.shape
+        q_int = np.round(px).astype(np.int64)
+        if mask is not None:
+            static = ok & ~mask[np.clip(q_int[:, 1], 0, None), np.clip(q_int[:, 0], 0, None)]
+            conf[static] = 1.0  # the patch around it is pixel-identical in both images
+            todo = np.flatnonzero(ok & ~static)
+        else:
+            todo = np.flatnonzero(ok)
+        if len(todo) == 0:
+            return MatchResult(out, conf)
+
+        tw = target.image.shape[1]
+        radius = cfg.search_radius_fraction * tw if same_camera else np.inf
+        sw = source.image.shape[1]
+        s_planes, t_planes = _channels(source.image, cfg.color), _channels(target.image, cfg.color)
+        s_fine = _Level(s_planes, 1.0, cfg.patch_px * sw / cfg.reference_width)
+        t_fine = _Level(t_planes, 1.0, cfg.patch_px * tw / cfg.reference_width)
+        s_coarse = _Level(s_planes, cfg.coarse_scale, cfg.patch_px * sw / cfg.reference_width)
+        t_coarse = _Level(t_planes, cfg.coarse_scale, cfg.patch_px * tw / cfg.reference_width)
+
+        q = px[todo]
+        qi = q_int[todo]
+        qc = np.round(s_coarse.to_level(q)).astype(np.int64)
+        q_coarse = _root_sift(self._sift, s_coarse, qc)
+        q_fine = _root_sift(self._sift, s_fine, qi)
+        t_px, t_sub, sim, t_desc = self._find(t_coarse, t_fine, q, q_coarse, q_fine, mask, radius)
+
+        # back-match: the target patch, searched for in the source, should land on the query
+        tc = np.round(t_coarse.to_level(t_px.astype(np.float64))).astype(np.int64)
+        b_coarse = _root_sift(self._sift, t_coarse, tc)
+        b_px, _, _, _ = self._find(s_coarse, s_fine, t_px.astype(np.float64), b_coarse, t_desc,
+                                   mask, radius)
+        back_err = np.hypot(*(b_px - qi).T)
+        factor = np.where(back_err <= cfg.back_tolerance_px, 1.0, cfg.back_penalty)
+
+        # the query's own sub-pixel position is carried over (descriptors sit on integer pixels)
+        out[todo] = t_px + t_sub + (q - qi)
+        conf[todo] = sim * factor
+        return MatchResult(out, conf)
