@@ -1,0 +1,58 @@
+"""Record demos, summarise them (with the disk cache), and run the policy in the simulator."""
+
+import numpy as np
+import pytest
+
+from tether.dataset import EpisodeDataset
+from tether.evaluation import evaluate_policy, run_with_pictures
+from tether.sim.demos import record_demos
+from tether.summary import CACHE_DIR, load_summaries, summarize
+
+TASK = "pineapple-table-bowl"
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    root = tmp_path_factory.mktemp("demos") / "ds"
+    res = record_demos(TASK, 3, 0, root)
+    assert res.successes == 3 and res.episodes == [0, 1, 2]
+    return root
+
+
+def test_summaries_are_cached_and_keyed_by_content(demos):
+    first = load_summaries(demos, TASK)
+    files = sorted((demos / CACHE_DIR / "summaries").glob("*.npz"))
+    assert len(first) == 3 and len(files) == 3
+    again = load_summaries(demos, TASK)
+    assert np.array_equal(first[1].actions, again[1].actions)
+    assert np.array_equal(first[1].images["left"], again[1].images["left"])
+    s = first[0]
+    assert s.waypoint_idx.tolist() == (np.flatnonzero(np.diff(s.actions[:, 7]) != 0) + 1).tolist()
+    assert s.keypoints["left"].shape == (2, 2)
+    # another extractor is another cache entry, with the final pose as an extra waypoint
+    alt = load_summaries(demos, TASK, extractor="toggles+final")
+    assert len(alt[0].waypoint_idx) == 3
+    assert len(list((demos / CACHE_DIR / "summaries").glob("*.npz"))) == 6
+
+
+def test_changed_demo_changes_its_summary(demos):
+    ep = EpisodeDataset.open(demos).read(0)
+    s0 = summarize(ep, 0)
+    ep.actions[:, 1] += 0.01
+    s1 = summarize(ep, 0)
+    assert not np.allclose(s0.waypoints, s1.waypoints)
+
+
+def test_oracle_rollout_succeeds_and_pictures_are_written(demos, tmp_path):
+    res = evaluate_policy(TASK, demos, trials=2, seed=0, policy="tether", correspondence="oracle")
+    assert res.trials == 2 and res.successes >= 1
+    assert res.summary()["success_rate"] == res.successes / 2
+    rep = run_with_pictures(TASK, demos, tmp_path, seed=0, video=False)
+    assert rep["success"], rep.get("reason")
+    for name in ("correspondences.png", "trajectory.png", "rollout.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+
+
+def test_replay_is_not_warped(demos):
+    res = evaluate_policy(TASK, demos, trials=2, seed=0, policy="replay", correspondence="oracle")
+    assert res.trials == 2 and all(r.source in (0, 1, 2) for r in res.results)

@@ -1,0 +1,103 @@
+"""Selection, feasibility and warping inside the Tether policy, with a scripted matcher."""
+
+import numpy as np
+import pytest
+
+from tether.correspondence.base import MatchResult, View
+from tether.geometry import CameraCalibration, intrinsics_from_fovy, look_at, project
+from tether.policy import NoFeasibleDemoError, TetherPolicy
+from tether.summary import DemoSummary
+
+K = intrinsics_from_fovy(50.0, 640, 480)
+CAMS = {
+    "left": CameraCalibration("left", K, look_at([0.05, 0.8, 0.7], [0.6, 0.0, 0.1]), 640, 480),
+    "right": CameraCalibration("right", K, look_at([0.05, -0.8, 0.7], [0.6, 0.1, 0.1]), 640, 480),
+}
+IMG = np.zeros((480, 640, 3), np.uint8)
+
+
+def _demo(episode: int, W: np.ndarray) -> DemoSummary:
+    n = 40
+    pos = np.vstack([np.linspace([0.4, 0, 0.4], W[0], 15), np.linspace(W[0], W[1], 15),
+                     np.linspace(W[1], [0.45, 0.1, 0.35], n - 30)])
+    acts = np.c_[pos, np.tile([0, 1, 0, 0], (n, 1)), np.zeros(n)]
+    acts[15:30, 7] = 1.0
+    idx = np.array([15, 30])
+    acts[idx, :3] = W
+    return DemoSummary(
+        episode=episode, task="pineapple-table-bowl",
+        images={c: IMG for c in CAMS}, calibration=dict(CAMS),
+        waypoint_idx=idx, waypoints=W.copy(),
+        keypoints={c: project(CAMS[c], W)[0] for c in CAMS}, actions=acts,
+    )
+
+
+class ScriptedMatcher:
+    """Sends each demo's keypoints to the projections of chosen 3-D targets (per demo)."""
+
+    name = "scripted"
+
+    def __init__(self, targets: dict[int, np.ndarray], corrupt_right: set[int] = frozenset()) -> None:
+        self.targets = targets
+        self.corrupt_right = corrupt_right
+        self.current = -1
+
+    def match(self, source: View, pixels, target: View) -> MatchResult:
+        ep = source.sim_state["episode"]
+        uv = project(CAMS[target.camera], self.targets[ep])[0]
+        if target.camera == "right" and ep in self.corrupt_right:
+            uv = uv + np.array([0.0, 120.0])  # rays no longer meet
+        return MatchResult(uv, np.ones(len(uv)))
+
+
+def _policy(demos, matcher):
+    for d in demos:
+        d.sim_state = {"episode": d.episode}
+    return TetherPolicy(demos, matcher)
+
+
+OBS = {c: View(IMG, c, CAMS[c]) for c in CAMS}
+W0 = np.array([[0.45, -0.1, 0.04], [0.5, 0.05, 0.07]])
+
+
+def test_selects_the_feasible_demo_that_moved_least():
+    demos = [_demo(0, W0), _demo(1, W0 + [0.05, 0, 0]), _demo(2, W0 + [0.1, 0.1, 0])]
+    scene = W0 + [0.09, 0.09, 0.0]  # closest to demo 2, then demo 1
+    matcher = ScriptedMatcher({0: scene, 1: scene, 2: scene}, corrupt_right={2})
+    plan = _policy(demos, matcher).plan(OBS)
+    assert plan.source == 1
+    d2 = next(g for g in plan.diagnostics if g.episode == 2)
+    assert not d2.feasible and "rays miss" in d2.reason and np.isinf(d2.score)
+    assert np.allclose(plan.targets, scene, atol=1e-6)
+    assert np.allclose(plan.actions[plan.waypoint_idx, :3], scene, atol=1e-6)
+    scores = {g.episode: g.score for g in plan.diagnostics}
+    assert scores[1] < scores[0]
+
+
+def test_candidate_subset_restricts_selection():
+    demos = [_demo(0, W0), _demo(1, W0 + [0.05, 0, 0])]
+    scene = W0 + [0.05, 0, 0]
+    plan = _policy(demos, ScriptedMatcher({0: scene, 1: scene})).plan(OBS, candidates=[0])
+    assert plan.source == 0 and len(plan.diagnostics) == 1
+
+
+def test_all_infeasible_raises_with_reasons():
+    demos = [_demo(0, W0), _demo(1, W0)]
+    matcher = ScriptedMatcher({0: W0, 1: W0}, corrupt_right={0, 1})
+    with pytest.raises(NoFeasibleDemoError) as err:
+        _policy(demos, matcher).plan(OBS)
+    assert len(err.value.diagnostics) == 2
+    assert all(not g.feasible for g in err.value.diagnostics)
+
+
+def test_targets_outside_workspace_are_rejected():
+    demos = [_demo(0, W0)]
+    far = W0 + [0.0, 0.0, -0.5]  # below the table
+    with pytest.raises(NoFeasibleDemoError, match="outside the workspace"):
+        _policy(demos, ScriptedMatcher({0: far})).plan(OBS)
+
+
+def test_missing_view_is_a_clear_error():
+    demos = [_demo(0, W0)]
+    with pytest.raises(Exception, match="lacks the 'right' camera"):
+        _policy(demos, ScriptedMatcher({0: W0})).plan({"left": OBS["left"]})
