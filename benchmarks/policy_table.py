@@ -1,0 +1,105 @@
+"""The paper's policy table, in simulation.
+
+    python benchmarks/policy_table.py --out runs/bench [--trials 20] [--backends oracle,sift]
+        [--num-demos 10,5,1] [--columns all|play|variants|TASK[:VARIANT],...] [--demos DIR]
+
+Rows: tether with 10, 5 and 1 demos per correspondence backend, replay, pose-oracle. Columns: the
+six play tasks, and pineapple-table-bowl with the apple, strawberry, basket and cup variants.
+Demos (10 per task, scripted expert) are recorded into ``--demos`` when missing. Success comes
+from the simulator's predicates only. Prints a markdown table and writes JSON with every trial,
+plus decision latency split into matching, triangulation and warping.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tether.evaluation import evaluate_policy, latency_split
+from tether.sim.demos import record_demos
+from tether.sim.tasks import TASK_NAMES
+from tether.summary import load_summaries
+
+VARIANT_COLUMNS = [("pineapple-table-bowl", v) for v in ("apple", "strawberry", "basket", "cup")]
+
+
+def columns(spec: str) -> list[tuple[str, str | None]]:
+    play = [(t, None) for t in TASK_NAMES]
+    if spec == "all":
+        return play + VARIANT_COLUMNS
+    if spec == "play":
+        return play
+    if spec == "variants":
+        return VARIANT_COLUMNS
+    out = []
+    for item in spec.split(","):
+        task, _, variant = item.partition(":")
+        out.append((task, variant or None))
+    return out
+
+
+def ensure_demos(root: Path, tasks: list[str], num: int) -> None:
+    for task in tasks:
+        have = len(load_summaries(root, task)) if (root / "meta" / "info.json").exists() else 0
+        if have < num:
+            print(f"recording {num - have} demos of {task} ...", flush=True)
+            record_demos(task, num - have, have, root)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", type=Path, default=Path("runs/bench"))
+    ap.add_argument("--demos", type=Path, default=None)
+    ap.add_argument("--trials", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--backends", default="oracle,sift")
+    ap.add_argument("--num-demos", default="10,5,1")
+    ap.add_argument("--columns", default="all")
+    ap.add_argument("--baselines", default="replay,pose-oracle")
+    args = ap.parse_args()
+    demos = args.demos or args.out / "demos"
+    cols = columns(args.columns)
+    ensure_demos(demos, sorted({t for t, _ in cols}), 10)
+    rows = [("tether", b, k) for b in args.backends.split(",") if b
+            for k in (int(x) for x in args.num_demos.split(","))]
+    rows += [(p, args.backends.split(",")[0] if p == "replay" else "none", 10)
+             for p in args.baselines.split(",") if p]
+    results = []
+    cell: dict[tuple[str, str, int, str, str | None], float] = {}
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / "policy_table.json"
+    for policy, backend, k in rows:
+        for task, variant in cols:
+            t0 = time.perf_counter()
+            res = evaluate_policy(task, demos, trials=args.trials, seed=args.seed, policy=policy,
+                                  correspondence=backend if backend != "none" else "oracle",
+                                  num_demos=k, variant=variant)
+            entry = {**res.summary(), "latency": latency_split(res), "wall_s": time.perf_counter() - t0,
+                     "failures": [r.reason for r in res.results if not r.success]}
+            if policy == "pose-oracle":
+                entry["correspondence"] = "none"
+            results.append(entry)
+            cell[(policy, backend, k, task, variant)] = res.success_rate
+            print(f"{policy:11s} {backend:7s} k={k:2d} {task}{':' + variant if variant else '':12s} "
+                  f"{res.successes}/{res.trials}  decision {res.mean_decision_s:.2f}s", flush=True)
+            path.write_text(json.dumps({"rows": results}, indent=2, default=float))
+    header = [f"{t}{' (' + v + ')' if v else ''}" for t, v in cols]
+    print("\n| policy | correspondence | demos | " + " | ".join(header) + " |")
+    print("|---" * (3 + len(cols)) + "|")
+    for policy, backend, k in rows:
+        cells = [f"{cell[(policy, backend, k, t, v)]:.2f}" for t, v in cols]
+        print(f"| {policy} | {backend} | {k} | " + " | ".join(cells) + " |")
+    lat = [r["latency"] for r in results if r["policy"] == "tether" and r["num_demos"] == 10]
+    if lat:
+        keys = ("matching", "triangulation", "warping")
+        split = ", ".join(f"{key} {np.mean([x[key] for x in lat]):.3f}" for key in keys)
+        print(f"\nDecision latency with 10 demos (mean s): {split}")
+    print(f"\nwrote {path}")
+
+
+if __name__ == "__main__":
+    main()
