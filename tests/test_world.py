@@ -84,3 +84,18 @@ def test_variants_build(variant):
         assert variant in (w.fruit, w.container)
         w.reset(sample_layout(w, np.random.default_rng(0), "pineapple-table-bowl"))
         assert w.render()["left"].shape == (480, 640, 3)
+
+
+def test_distractors_are_placed_on_the_table():
+    from dataclasses import replace
+
+    from tether.sim import tasks
+    from tether.sim.config import load_config
+
+    cfg = replace(load_config(), distractors=2)
+    with SimWorld(cfg, cameras=["left"]) as w:
+        assert len(w.distractor_names) == 2
+        w.reset(sample_layout(w, np.random.default_rng(0), "pineapple-table-bowl"))
+        state = tasks.scene_state(w)
+        assert all(state.locations[n] == "table" for n in w.distractor_names)
+        assert tasks.precondition(w, "pineapple-table-bowl")

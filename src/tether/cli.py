@@ -29,10 +29,16 @@ def _fail(exc: Exception) -> None:
     raise typer.Exit(code=2)
 
 
-def _load(config: Path | None):
+DistractorOpt = Annotated[int | None, typer.Option("--distractors", help="Extra objects on the table.")]
+
+
+def _load(config: Path | None, distractors: int | None = None):
+    from dataclasses import replace
+
     from tether.sim.config import load_config
 
-    return load_config(config)
+    cfg = load_config(config)
+    return cfg if distractors is None else replace(cfg, distractors=distractors)
 
 
 @sim_app.command("snapshot")
@@ -42,6 +48,7 @@ def sim_snapshot(
     seed: Annotated[int, typer.Option("--seed")] = 0,
     variant: VariantOpt = None,
     task: Annotated[str | None, typer.Option("--task", help="Lay out for this task.")] = None,
+    distractors: DistractorOpt = None,
 ) -> None:
     """Render every camera of a randomised scene and save its calibration."""
     try:
@@ -51,7 +58,7 @@ def sim_snapshot(
         from tether.sim.world import SimWorld
         from tether.viz import image_grid, save_image
 
-        with SimWorld(_load(config), variant=variant) as world:
+        with SimWorld(_load(config, distractors), variant=variant) as world:
             world.reset(sample_layout(world, np.random.default_rng(seed), task))
             images = world.render()
             out.mkdir(parents=True, exist_ok=True)
@@ -75,6 +82,7 @@ def demos_record(
     config: ConfigOpt = None,
     variant: VariantOpt = None,
     keep_failures: Annotated[bool, typer.Option("--keep-failures")] = False,
+    distractors: DistractorOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
 ) -> None:
     """Record scripted demonstrations of TASK into a LeRobot v3 dataset."""
@@ -90,7 +98,7 @@ def demos_record(
             def on_attempt(attempts: int, successes: int, ok: bool) -> None:
                 bar.update(tid, completed=successes, status=f"{attempts} attempts")
 
-            res = record_demos(task, num, seed, out, config=_load(config), variant=variant,
+            res = record_demos(task, num, seed, out, config=_load(config, distractors), variant=variant,
                                keep_failures=keep_failures, progress=on_attempt)
         console.print(f"{res.successes}/{res.attempts} attempts succeeded; dataset {out}")
         if as_json:
@@ -227,7 +235,8 @@ def quickstart(
         from tether.sim.tasks import TASK_NAMES
         from tether.viz import contact_sheet, save_image
 
-        sim_snapshot(out / "snapshot", config=config, seed=seed, variant=None, task=None)
+        sim_snapshot(out / "snapshot", config=config, seed=seed, variant=None, task=None,
+                     distractors=None)
         summary = []
         demos = out / "demos"
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
