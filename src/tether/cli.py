@@ -224,40 +224,61 @@ def run_cmd(
 @app.command("quickstart")
 def quickstart(
     out: Annotated[Path, typer.Option("--out")] = Path("runs/default"),
-    num: Annotated[int, typer.Option("--num", help="Demos per task.")] = 2,
+    num: Annotated[int, typer.Option("--num", help="Demos per task.")] = 5,
     seed: Annotated[int, typer.Option("--seed")] = 0,
+    correspondence: Annotated[str, typer.Option("--correspondence")] = "oracle",
     config: ConfigOpt = None,
 ) -> None:
-    """The default job: a snapshot, a few demos of every task, and a contact sheet of each."""
+    """The default job: a snapshot, demos of every task (recorded if missing), and one warped
+    rollout per task with its pictures and a success summary."""
     try:
         from tether.dataset import EpisodeDataset
+        from tether.evaluation import run_with_pictures
         from tether.sim.demos import record_demos
         from tether.sim.tasks import TASK_NAMES
         from tether.viz import contact_sheet, save_image
 
         sim_snapshot(out / "snapshot", config=config, seed=seed, variant=None, task=None,
                      distractors=None)
-        summary = []
         demos = out / "demos"
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TimeElapsedColumn(), console=console) as bar:
-            tid = bar.add_task("demos", total=num * len(TASK_NAMES))
+            tid = bar.add_task("recording demos", total=num * len(TASK_NAMES))
             for task in TASK_NAMES:
                 have = 0
                 if (demos / "meta" / "info.json").exists():
-                    have = sum(m["task"] == task and m["success"]
+                    have = sum(m["task"] == task and bool(m["success"])
                                for m in EpisodeDataset.open(demos).episodes_meta())
+                bar.advance(tid, min(have, num))
                 if have < num:
-                    res = record_demos(task, num - have, seed + have, demos, config=_load(config),
-                                       progress=lambda *_: bar.advance(tid, 0))
-                    summary.append(res.to_dict())
-                bar.advance(tid, num)
+                    record_demos(task, num - have, seed + have, demos, config=_load(config),
+                                 progress=lambda _a, _s, ok: bar.advance(tid, int(ok)))
         ds = EpisodeDataset.open(demos)
-        sheets = out / "sheets"
-        for i, m in enumerate(ds.episodes_meta()):
-            save_image(sheets / f"episode_{i:03d}_{m['task']}.png", contact_sheet(ds.read(i)))
-        (out / "summary.json").write_text(json.dumps(summary, indent=2))
-        console.print(f"[green]done[/]: {len(ds)} demos in {demos}, contact sheets in {sheets}")
+        first = {}
+        for m in ds.episodes_meta():
+            first.setdefault(m["task"], m["index"])
+        for task, i in first.items():
+            save_image(out / "demo_sheets" / f"{task}.png", contact_sheet(ds.read(i)))
+        reports = []
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                      TimeElapsedColumn(), console=console) as bar:
+            tid = bar.add_task("warped rollouts", total=len(TASK_NAMES))
+            for task in TASK_NAMES:
+                rep = run_with_pictures(task, demos, out / "rollouts" / task, seed=seed,
+                                        correspondence=correspondence, config=_load(config))
+                reports.append(rep)
+                bar.advance(tid)
+        lines = ["| task | success | source demo | reason |", "|---|---|---|---|"]
+        lines += [f"| {r['task']} | {'yes' if r.get('success') else 'no'} | {r.get('source', '-')} | "
+                  f"{r.get('reason', '')} |" for r in reports]
+        wins = sum(bool(r.get("success")) for r in reports)
+        (out / "summary.md").write_text(
+            f"# tether quickstart\n\n{wins}/{len(reports)} warped rollouts succeeded "
+            f"({correspondence} correspondence, {num} demos per task).\n\n" + "\n".join(lines) + "\n")
+        (out / "summary.json").write_text(json.dumps(reports, indent=2, default=float))
+        Console().print("\n".join(lines))
+        console.print(f"[green]done[/]: {wins}/{len(reports)} rollouts succeeded; see {out}/summary.md, "
+                      f"{out}/rollouts/<task>/ and {out}/demo_sheets/")
     except TetherError as exc:
         _fail(exc)
 

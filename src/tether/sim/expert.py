@@ -167,6 +167,14 @@ class ScriptedExpert:
         y = self.rng.uniform(-np.pi / 3, np.pi / 3) if base is None else base
         return float(y + style.yaw_noise)
 
+    def _shelf_safe_yaw(self, yaw: float, x: float) -> float:
+        """Turn a top-down hand (0.19 m long across the fingers) so it stays clear of the shelf
+        front when it works at ``x``; yaw is taken modulo a half turn (the hand is symmetric)."""
+        yaw = float((yaw + np.pi / 2) % np.pi - np.pi / 2)
+        room = self.world.config.shelf.front_x - 0.015 - x - 0.022
+        s_max = float(np.clip(room / 0.095, 0.0, 1.0))
+        return float(np.clip(yaw, -np.arcsin(s_max), np.arcsin(s_max)))
+
     # --- fruit tasks ------------------------------------------------------------------------
 
     def _topdown_pick(self, style: ExpertStyle, yaw: float, floor: float) -> list[Keyframe]:
@@ -305,9 +313,10 @@ class ScriptedExpert:
 
     def _fruit_table_bowl(self, style: ExpertStyle) -> list[Keyframe]:
         w = self.world
-        yaw = self._topdown_yaw(style)
-        keys = self._topdown_pick(style, yaw, floor=0.0)
         c = w.object_pose(w.container).position
+        x_max = max(w.object_pose(w.fruit).position[0], c[0])
+        yaw = self._shelf_safe_yaw(self._topdown_yaw(style), x_max)
+        keys = self._topdown_pick(style, yaw, floor=0.0)
         target = np.r_[c[:2] + self.rng.normal(0, 0.004, 2), w.container_floor_z()]
         return keys + self._topdown_place(style, target, yaw, drop=0.015)
 
@@ -319,10 +328,10 @@ class ScriptedExpert:
         # close the fingers across the offset so neither finger meets the bowl wall
         base = float(np.arctan2(off[1], off[0])) if np.linalg.norm(off) > 0.003 else None
         yaw = self._topdown_yaw(style, base)
-        yaw = float((yaw + np.pi / 2) % np.pi - np.pi / 2)
+        target = self._free_spot("table", w.fruit)
+        yaw = self._shelf_safe_yaw(yaw, max(f[0], target[0]))
         keys = self._topdown_pick(style, yaw, floor=w.container_floor_z())
         keys[-1].pos[2] = max(keys[-1].pos[2], 0.20)
-        target = self._free_spot("table", w.fruit)
         return keys + self._topdown_place(style, target, yaw, drop=0.01)
 
     # --- container tasks --------------------------------------------------------------------

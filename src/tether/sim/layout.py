@@ -111,6 +111,16 @@ def sample_layout(world: SimWorld, rng: np.random.Generator, task: str | None = 
         end = (lo, lo + 0.06) if rng.random() < 0.5 else (hi - 0.06, hi)
         region = Region(x=region.x, y=end)
     xy = sample_free_xy(rng, region, footprint(world, cont), occupied, sep)
+    level_pick = shelf_target and task is not None and get_task(task).role == "fruit"
+    if level_pick and cont_loc == "table" and fruit_loc == "table":
+        # the fruit will be picked level: the container must leave the hand a way in
+        fr = cfg.regions["table"]
+        for _ in range(200):
+            fxy = sample_free_xy(rng, fr, footprint(world, fruit), [(np.r_[xy, 0.0],
+                                 footprint(world, cont))], sep)
+            if level_approach_free(fxy, [(np.r_[xy, 0.0], footprint(world, cont))]):
+                break
+            xy = sample_free_xy(rng, region, footprint(world, cont), occupied, sep)
     out[cont] = (np.r_[xy, surface_z[cont_loc]], yaw())
     occupied.append((out[cont][0], footprint(world, cont)))
     if fruit_loc == "bowl":
@@ -124,8 +134,7 @@ def sample_layout(world: SimWorld, rng: np.random.Generator, task: str | None = 
         fxy = sample_free_xy(rng, region, footprint(world, fruit), occupied, sep,
                              lane=fruit_loc == "shelf")
         if fruit_loc == "table" and shelf_target:
-            # it will be picked level: keep the container out of the hand's way in
-            for _ in range(100):
+            for _ in range(200):  # a fruit spot the level hand can reach past the container
                 if level_approach_free(fxy, occupied):
                     break
                 fxy = sample_free_xy(rng, region, footprint(world, fruit), occupied, sep)
