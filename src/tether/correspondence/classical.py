@@ -9,6 +9,8 @@ step-1 refinement with a parabola fit, then a back-match into the source as a co
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import cv2
@@ -46,7 +48,8 @@ def change_mask(source: NDArray[np.uint8], target: NDArray[np.uint8],
     """
     if source.shape != target.shape:
         return None
-    diff = cv2.absdiff(source, target).max(axis=2)
+    d = cv2.absdiff(source, target)
+    diff = cv2.max(cv2.max(d[..., 0], d[..., 1]), d[..., 2])
     changed = (diff > cfg.threshold).astype(np.uint8)
     # isolated specks (noise, antialiasing) are not objects
     changed = cv2.morphologyEx(changed, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
@@ -158,6 +161,25 @@ def _peaks(scores: FloatArray, pts: IntArray, n: int, min_sep: float) -> list[in
     return chosen
 
 
+class _DenseGrid:
+    """The coarse lattice of one image and the descriptors computed on it so far."""
+
+    def __init__(self, level: _Level, step: int) -> None:
+        h, w = level.shape
+        gx, gy = np.meshgrid(np.arange(0, w, step), np.arange(0, h, step))
+        self.lvl = np.column_stack([gx.ravel(), gy.ravel()]).astype(np.int64)
+        self.full = level.to_full(self.lvl.astype(np.float64))
+        self.done = np.zeros(len(self.lvl), bool)
+        self.desc = np.zeros((len(self.lvl), 128 * len(level.planes)), np.float16)
+
+    def describe(self, sift: cv2.SIFT, level: _Level, idx: IntArray) -> NDArray[np.float32]:
+        need = idx[~self.done[idx]]
+        if len(need):
+            self.desc[need] = _root_sift(sift, level, self.lvl[need])
+            self.done[need] = True
+        return self.desc[idx].astype(np.float32)
+
+
 class ClassicalMatcher:
     """Dense RootSIFT matcher restricted to the changed region; weight-free and CPU-only."""
 
@@ -172,17 +194,34 @@ class ClassicalMatcher:
         if not 0.0 < self.config.coarse_scale <= 1.0:
             raise ValueError("coarse_scale must be in (0, 1]")
         self._sift = cv2.SIFT_create()
+        # coarse-grid descriptors per image, filled in lazily: demo images recur across decisions
+        # and the scene image across demos, so each grid point is described at most once
+        self._dense: OrderedDict[bytes, _DenseGrid] = OrderedDict()
+        self.cache_size = 24
+
+    @staticmethod
+    def image_key(image: NDArray[np.uint8]) -> bytes:
+        digest = hashlib.blake2b(np.ascontiguousarray(image).data, digest_size=16).digest()
+        return digest + str(image.shape).encode()
+
+    def _grid(self, key: bytes, level: _Level) -> _DenseGrid:
+        grid = self._dense.get(key)
+        if grid is None:
+            grid = _DenseGrid(level, self.config.coarse_step)
+            self._dense[key] = grid
+            while len(self._dense) > self.cache_size:
+                self._dense.popitem(last=False)
+        self._dense.move_to_end(key)
+        return grid
 
     # --- one search direction ----------------------------------------------------------------
 
-    def _lattice(self, level: _Level, full_shape: tuple[int, int], centers: FloatArray,
-                 radius: float, region: BoolArray | None) -> tuple[IntArray, FloatArray]:
-        """Coarse grid points (level pixels, and full-resolution pixels) worth describing."""
-        h, w = level.shape
-        s = self.config.coarse_step
-        gx, gy = np.meshgrid(np.arange(0, w, s), np.arange(0, h, s))
-        lvl = np.column_stack([gx.ravel(), gy.ravel()]).astype(np.int64)
-        full = level.to_full(lvl.astype(np.float64))
+    def _lattice(self, key: bytes, level: _Level, full_shape: tuple[int, int], centers: FloatArray,
+                 radius: float, region: BoolArray | None
+                 ) -> tuple[IntArray, FloatArray, NDArray[np.float32]]:
+        """Coarse grid points worth considering (level px, full-resolution px, descriptors)."""
+        grid = self._grid(key, level)
+        lvl, full = grid.lvl, grid.full
         fh, fw = full_shape
         fi = np.clip(np.round(full).astype(np.int64), 0, [fw - 1, fh - 1])
         keep = np.ones(len(lvl), bool)
@@ -193,9 +232,11 @@ class ClassicalMatcher:
             for c in centers:
                 near |= np.hypot(full[:, 0] - c[0], full[:, 1] - c[1]) <= radius
             keep &= near
-        return lvl[keep], full[keep]
+        idx = np.flatnonzero(keep)
+        return lvl[idx], full[idx], grid.describe(self._sift, level, idx)
 
-    def _find(self, coarse: _Level, fine: _Level, centers: FloatArray, q_coarse: NDArray[np.float32],
+    def _find(self, key: bytes, coarse: _Level, fine: _Level, centers: FloatArray,
+              q_coarse: NDArray[np.float32],
               q_fine: NDArray[np.float32], region: BoolArray | None,
               radius: float) -> tuple[IntArray, FloatArray, FloatArray, NDArray[np.float32]]:
         """Best match of each query descriptor near its centre.
@@ -206,8 +247,7 @@ class ClassicalMatcher:
         cfg = self.config
         k = len(centers)
         shape = fine.shape
-        lvl, full = self._lattice(coarse, shape, centers, radius, region)
-        d_coarse = _root_sift(self._sift, coarse, lvl)
+        _, full, d_coarse = self._lattice(key, coarse, shape, centers, radius, region)
         sep = max(2.0, 0.5 * cfg.patch_px * shape[1] / cfg.reference_width)
         starts: list[list[IntArray]] = []
         for i in range(k):
@@ -287,12 +327,14 @@ class ClassicalMatcher:
         qc = np.round(s_coarse.to_level(q)).astype(np.int64)
         q_coarse = _root_sift(self._sift, s_coarse, qc)
         q_fine = _root_sift(self._sift, s_fine, qi)
-        t_px, t_sub, sim, t_desc = self._find(t_coarse, t_fine, q, q_coarse, q_fine, mask, radius)
+        s_key = self.image_key(source.image) + cfg.color.encode()
+        t_key = self.image_key(target.image) + cfg.color.encode()
+        t_px, t_sub, sim, t_desc = self._find(t_key, t_coarse, t_fine, q, q_coarse, q_fine, mask, radius)
 
         # back-match: the target patch, searched for in the source, should land on the query
         tc = np.round(t_coarse.to_level(t_px.astype(np.float64))).astype(np.int64)
         b_coarse = _root_sift(self._sift, t_coarse, tc)
-        b_px, _, _, _ = self._find(s_coarse, s_fine, t_px.astype(np.float64), b_coarse, t_desc,
+        b_px, _, _, _ = self._find(s_key, s_coarse, s_fine, t_px.astype(np.float64), b_coarse, t_desc,
                                    mask, radius)
         back_err = np.hypot(*(b_px - qi).T)
         factor = np.where(back_err <= cfg.back_tolerance_px, 1.0, cfg.back_penalty)
