@@ -101,3 +101,32 @@ def test_missing_view_is_a_clear_error():
     demos = [_demo(0, W0)]
     with pytest.raises(Exception, match="lacks the 'right' camera"):
         _policy(demos, ScriptedMatcher({0: W0})).plan({"left": OBS["left"]})
+
+
+class CrossViewMatcher:
+    """Left → right matches: finds the known 3-D point a left pixel shows, projects it into the
+    right view, and adds ``off`` pixels of error."""
+
+    name = "crossview"
+
+    def __init__(self, points: np.ndarray, off: float = 0.0) -> None:
+        self.points, self.off = points, off
+
+    def match(self, source: View, pixels, target: View) -> MatchResult:
+        left = project(CAMS[source.camera], self.points)[0]
+        nearest = [int(np.argmin(np.linalg.norm(left - p, axis=1))) for p in np.asarray(pixels)]
+        uv = project(CAMS[target.camera], self.points[nearest])[0] + np.array([0.0, self.off])
+        return MatchResult(uv, np.ones(len(uv)))
+
+
+def test_cross_view_check_rejects_inconsistent_matches():
+    demos = [_demo(0, W0)]
+    scene = W0 + np.array([0.05, 0.0, 0.0])
+    known = np.vstack([W0, scene])
+    policy = _policy(demos, ScriptedMatcher({0: scene}))
+    policy.cross_view_matcher = CrossViewMatcher(known)
+    assert policy.plan(OBS).source == 0
+    policy = _policy(demos, ScriptedMatcher({0: scene}))
+    policy.cross_view_matcher = CrossViewMatcher(known, off=60.0)
+    with pytest.raises(NoFeasibleDemoError, match="cross-view"):
+        policy.plan(OBS)

@@ -171,6 +171,8 @@ def eval_cmd(
     num_demos: Annotated[int, typer.Option("--num-demos")] = 10,
     variant: VariantOpt = None,
     config: ConfigOpt = None,
+    cross_view: Annotated[str | None, typer.Option("--cross-view", help="Matcher for the cross-view "
+                                                   "safety check (off by default).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
 ) -> None:
     """Evaluate a policy over seeded trials; success from the simulator's predicates."""
@@ -188,7 +190,7 @@ def eval_cmd(
 
             res = evaluate_policy(task, demos, trials=trials, seed=seed, policy=policy,
                                   correspondence=correspondence, num_demos=num_demos, variant=variant,
-                                  config=_load(config), progress=on_trial)
+                                  config=_load(config), progress=on_trial, cross_view=cross_view)
         s = res.summary()
         console.print(f"{s['successes']}/{s['trials']} successes ({s['success_rate']:.0%}), "
                       f"{s['infeasible']} infeasible, {s['mean_decision_s']:.2f} s per decision")

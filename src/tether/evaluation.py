@@ -97,13 +97,13 @@ class PolicyRunner:
     """Turns an observation into a plan with one of the policies (tether or a baseline)."""
 
     def __init__(self, policy: str, demos: list[DemoSummary], world: SimWorld, matcher: Matcher | None,
-                 config: PolicyConfig) -> None:
+                 config: PolicyConfig, cross_view: Matcher | None = None) -> None:
         if policy not in POLICIES:
             raise TetherError(f"unknown policy {policy!r}; choose one of {', '.join(POLICIES)}")
         self.policy = policy
         self.world = world
         self.demos = demos
-        self.tether = TetherPolicy(demos, matcher, config) if matcher is not None else None
+        self.tether = TetherPolicy(demos, matcher, config, cross_view) if matcher is not None else None
         self.config = config
 
     def plan(self, candidates: list[int] | None = None) -> Plan:
@@ -150,6 +150,7 @@ def evaluate_policy(
     record_dir: str | Path | None = None,
     progress: Callable[[TrialResult], None] | None = None,
     matcher_kwargs: dict[str, Any] | None = None,
+    cross_view: str | None = None,
 ) -> EvalResult:
     """Run ``trials`` seeded rollouts of a policy and count successes from the predicates."""
     get_task(task)
@@ -162,7 +163,8 @@ def evaluate_policy(
     pconf = PolicyConfig(limits=limits, control_hz=cfg.control_hz)
     needs_matcher = policy in ("tether", "replay")
     matcher = make_matcher(correspondence, world, **(matcher_kwargs or {})) if needs_matcher else None
-    runner = PolicyRunner(policy, summaries, world, matcher, pconf)
+    xview = make_matcher(cross_view, world) if cross_view and needs_matcher else None
+    runner = PolicyRunner(policy, summaries, world, matcher, pconf, xview)
     ds_out = None
     if record_dir is not None:
         from tether.sim.demos import open_or_create

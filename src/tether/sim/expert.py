@@ -14,6 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
+from tether.sim import robot
+from tether.sim.ik import TcpIK
 from tether.sim.layout import LEVEL_YAW_OFFSET, footprint, level_corridor_gap, sample_free_xy
 from tether.sim.scene import WALL_THICKNESS
 from tether.sim.tasks import get_task
@@ -26,6 +28,18 @@ TURN_POS = np.array([0.42, 0.10, 0.36])
 # Half-way orientation of the half turn from fingers-down (home) to level: left to slerp, the
 # turn's direction is a rounding accident, and one direction drives the IK onto joint limits.
 TURN_MID = np.array([0.5, np.sqrt(0.5), 0.5, 0.0])
+# Plan-time kinematic check: the world's differential IK follows a plan faithfully only while it
+# stays on one smooth branch, off the joint limits and within reach (see ``check_plan``).
+MAX_JOINT_STEP = 0.25  # rad per control step; more is a branch flip
+MAX_TCP_ERROR = 0.003  # m between commanded and reached TCP position
+MIN_LIMIT_MARGIN = 0.01  # rad from any joint limit
+PLAN_TRIES = 5
+# A rim pinch takes the container's wall this far (deg, counter-clockwise seen from above) round
+# from the wall facing the robot base: pinching the facing wall tilts the hand away from the
+# base, which folds the elbow and drives the wrist (joint 6) onto its limit when the container
+# is near. Clockwise offsets or smaller ones swing the elbow (joints 1/3) mid-carry.
+RIM_SIDE_OFFSET = (50.0, 80.0)  # picked from the table
+RIM_SIDE_OFFSET_SHELF = (0.0, 10.0)  # picked from the shelf: near the facing wall (posts, fruit)
 
 
 def orientation(yaw: float, pitch: float, roll: float = 0.0) -> NDArray[np.float64]:
@@ -46,6 +60,11 @@ def horizontal(yaw: float, tilt_down: float = 0.0) -> NDArray[np.float64]:
 def approach_axis(quat: NDArray[np.float64]) -> NDArray[np.float64]:
     w, x, y, z = quat
     return Rotation.from_quat([x, y, z, w]).as_matrix()[:, 2]
+
+
+def _angle_between(qa: NDArray[np.float64], qb: NDArray[np.float64]) -> float:
+    """Rotation angle (rad) between two wxyz quaternions."""
+    return float(2.0 * np.arccos(np.clip(abs(np.dot(qa, qb)), 0.0, 1.0)))
 
 
 @dataclass
@@ -118,19 +137,85 @@ def keyframes_to_actions(
     return out
 
 
+@dataclass
+class PlanCheck:
+    """How closely the world's IK can follow a plan (worst step over the whole plan)."""
+
+    joint_step: float  # rad
+    tcp_error: float  # m
+    limit_margin: float  # rad
+
+    @property
+    def ok(self) -> bool:
+        return (self.joint_step <= MAX_JOINT_STEP and self.tcp_error <= MAX_TCP_ERROR
+                and self.limit_margin >= MIN_LIMIT_MARGIN)
+
+    @property
+    def badness(self) -> float:
+        """Summed relative excess over the thresholds, to keep the least bad of failed plans."""
+        return (max(self.joint_step / MAX_JOINT_STEP - 1.0, 0.0)
+                + max(self.tcp_error / MAX_TCP_ERROR - 1.0, 0.0)
+                + max(1.0 - self.limit_margin / MIN_LIMIT_MARGIN, 0.0))
+
+
+def check_plan(actions: NDArray[np.float64], q0: NDArray[np.float64],
+               ik: TcpIK | None = None) -> PlanCheck:
+    """Run ``actions`` through an IK warm-started at ``q0``, as the world does, and grade it.
+
+    The world solves one IK step per action from its previous solution, so a plan that is fine
+    in Cartesian space can still flip branch, stall on a limit or lag its target; this finds out
+    before the demo is recorded (about 0.1 ms per row).
+    """
+    ik = TcpIK() if ik is None else ik
+    ik.reset(q0)
+    lo, hi = robot.JOINT_LIMITS[:, 0], robot.JOINT_LIMITS[:, 1]
+    prev = ik.q
+    step, err, margin = 0.0, 0.0, np.inf
+    for a in actions:
+        q = ik.solve(a[:3], a[3:7])
+        pos, _ = ik.tcp_pose()
+        step = max(step, float(np.abs(q - prev).max()))
+        err = max(err, float(np.linalg.norm(pos - a[:3])))
+        margin = min(margin, float(np.minimum(q - lo, hi - q).min()))
+        prev = q
+    return PlanCheck(step, err, margin)
+
+
 class ScriptedExpert:
     """Plans a full demonstration for a task from the current scene."""
 
     def __init__(self, world: SimWorld, rng: np.random.Generator) -> None:
         self.world = world
         self.rng = rng
+        self._ik: TcpIK | None = None  # private copy for plan checks, built on first use
+        self.last_check: PlanCheck | None = None
 
     def _noise(self, style: ExpertStyle) -> NDArray[np.float64]:
         return self.rng.normal(0, style.waypoint_noise, 3)
 
     def plan(self, task_name: str) -> NDArray[np.float64]:
+        """A demo for ``task_name`` that the world's IK can follow.
+
+        Each try draws a fresh style (and spots); the first that passes ``check_plan`` wins, else
+        the least bad one. Deterministic given the rng.
+        """
+        if self._ik is None:
+            self._ik = TcpIK()
+        q0 = self.world.joint_positions()
+        best: tuple[PlanCheck, NDArray[np.float64]] | None = None
+        for _ in range(PLAN_TRIES):
+            actions = self._plan_once(task_name, ExpertStyle.sample(self.rng))
+            check = check_plan(actions, q0, self._ik)
+            if best is None or check.badness < best[0].badness:
+                best = (check, actions)
+            if check.ok:
+                break
+        assert best is not None
+        self.last_check = best[0]
+        return best[1]
+
+    def _plan_once(self, task_name: str, style: ExpertStyle) -> NDArray[np.float64]:
         task = get_task(task_name)
-        style = ExpertStyle.sample(self.rng)
         keys = getattr(self, f"_{task.role}_{task.source}_{task.target}")(style)
         p0, q0 = self.world.tcp_pose()
         hz = self.world.config.control_hz
@@ -336,24 +421,72 @@ class ScriptedExpert:
 
     # --- container tasks --------------------------------------------------------------------
 
-    def _rim_grasp(self, style: ExpertStyle, centre: NDArray) -> tuple[NDArray, NDArray]:
-        """TCP pose pinching the container's near wall, fingers parallel to the wall."""
+    def _rim_grasp(self, style: ExpertStyle, centre: NDArray, side: float
+                   ) -> tuple[NDArray, NDArray]:
+        """TCP pose pinching the container's wall, fingers parallel to the wall.
+
+        The wall taken is ``side`` (rad, counter-clockwise) round from the one facing the base.
+        """
         obj = self.world.config.objects[self.world.container]
         lean = float(np.arctan2(obj.radius - obj.bottom_radius, obj.height))
-        phi = np.pi + style.yaw_noise * 0.6  # the side facing the robot
+        phi = float(np.arctan2(centre[1], centre[0])) + np.pi + side + style.yaw_noise * 0.3
         u = np.array([np.cos(phi), np.sin(phi), 0.0])
         down = 0.022 + style.grasp_dz * 0.5
         r_at = obj.radius - down * np.sin(lean) - WALL_THICKNESS / 2
         z_at = obj.height - down * np.cos(lean)
         tcp = centre + u * r_at + np.array([0, 0, z_at])
-        q = orientation(phi + np.pi, np.pi - lean, np.pi / 2)
+        # the hand is symmetric under a half turn about its axis: take the roll nearer the
+        # hand's present orientation, else the wrist's big turn spills into joints 1 and 3
+        _, q_now = self.world.tcp_pose()
+        rolls = [orientation(phi + np.pi, np.pi - lean, r) for r in (np.pi / 2, -np.pi / 2)]
+        q = min(rolls, key=lambda c: _angle_between(c, q_now))
         return tcp, q
 
-    def _container_move(self, style: ExpertStyle, target: NDArray, into_shelf: bool,
+    def _shelf_hand_room(self, rel: NDArray, quat: NDArray, centre: NDArray) -> float:
+        """Least y room (m) between a rim-pinching hand and the shelf posts or a fruit there.
+
+        The hand (0.2 m long across its fingers) slides in and out of the shelf along x, so its
+        y extent, with the container at ``centre``, must pass inside the front posts and beside
+        the fruit.
+        """
+        w = self.world
+        rot = Rotation.from_quat(np.r_[quat[1:], quat[0]]).as_matrix()
+        tcp = centre + rel
+        body = tcp - rot[:, 2] * 0.065
+        ys = [float((p + rot[:, 1] * o)[1]) for p in (tcp, body) for o in (-0.1, -0.05, 0.05, 0.1)]
+        lo, hi = min(ys), max(ys)
+        y0, y1 = w.config.shelf.y_range
+        room = min(lo - (y0 + 0.03), (y1 - 0.03) - hi)
+        f = w.object_pose(w.fruit).position
+        if f[2] > w.config.shelf.middle_z - 0.05:
+            r_f = footprint(w, w.fruit)
+            room = min(room, max(lo - (f[1] + r_f), (f[1] - r_f) - hi))
+        return float(room)
+
+    def _container_move(self, style: ExpertStyle, target: NDArray | None, into_shelf: bool,
                         out_of_shelf: bool) -> list[Keyframe]:
         w = self.world
         c = w.object_pose(w.container).position
-        grasp, q = self._rim_grasp(style, c)
+        lo, hi = RIM_SIDE_OFFSET if into_shelf else RIM_SIDE_OFFSET_SHELF
+        side = np.deg2rad(self.rng.uniform(lo, hi))
+        grasp, q = self._rim_grasp(style, c, side)
+        if out_of_shelf:
+            # turn the pinch toward the facing wall until the hand passes the posts and fruit
+            while side > 0.0 and self._shelf_hand_room(grasp - c, q, c) < 0.02:
+                side -= np.deg2rad(5.0)
+                grasp, q = self._rim_grasp(style, c, side)
+        if target is None:
+            # a shelf spot where the pinching hand passes the posts and fruit (else the roomiest)
+            best: tuple[float, NDArray] | None = None
+            for _ in range(40):
+                spot = self._free_spot("shelf", w.container)
+                room = self._shelf_hand_room(grasp - c, q, spot)
+                if best is None or room > best[0]:
+                    best = (room, spot)
+                if room >= 0.02:
+                    break
+            assert best is not None
+            target = best[1]
         a = approach_axis(q)
         pre = grasp - a * style.approach
         rel = grasp - c
@@ -400,9 +533,15 @@ class ScriptedExpert:
         return keys
 
     def _container_table_shelf(self, style: ExpertStyle) -> list[Keyframe]:
-        target = self._free_spot("shelf", self.world.container)
-        return self._container_move(style, target, into_shelf=True, out_of_shelf=False)
+        return self._container_move(style, None, into_shelf=True, out_of_shelf=False)
 
     def _container_shelf_table(self, style: ExpertStyle) -> list[Keyframe]:
-        target = self._free_spot("table", self.world.container)
+        # the carried container's far rim must come down clear of the shelf's front edge
+        w = self.world
+        x_max = w.config.shelf.front_x - footprint(w, w.container) - 0.025
+        target = self._free_spot("table", w.container)
+        for _ in range(40):
+            if target[0] <= x_max:
+                break
+            target = self._free_spot("table", w.container)
         return self._container_move(style, target, into_shelf=False, out_of_shelf=True)
