@@ -105,7 +105,7 @@ def test_missing_view_is_a_clear_error():
 
 class CrossViewMatcher:
     """Left → right matches: finds the known 3-D point a left pixel shows, projects it into the
-    right view, and adds ``off`` pixels of error."""
+    right view, and adds ``off`` pixels of error in the scene (not in the demo's views)."""
 
     name = "crossview"
 
@@ -115,7 +115,8 @@ class CrossViewMatcher:
     def match(self, source: View, pixels, target: View) -> MatchResult:
         left = project(CAMS[source.camera], self.points)[0]
         nearest = [int(np.argmin(np.linalg.norm(left - p, axis=1))) for p in np.asarray(pixels)]
-        uv = project(CAMS[target.camera], self.points[nearest])[0] + np.array([0.0, self.off])
+        off = self.off if source.sim_state is None else 0.0  # demo views carry their episode
+        uv = project(CAMS[target.camera], self.points[nearest])[0] + np.array([0.0, off])
         return MatchResult(uv, np.ones(len(uv)))
 
 

@@ -88,7 +88,7 @@ class TetherPolicy:
         self.matcher = matcher
         self.cross_view_matcher = cross_view_matcher
         self.config = config or PolicyConfig()
-        self._demo_cross: dict[int, NDArray[np.float64]] = {}
+        self._demo_cross: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
 
     def _demo_view(self, d: DemoSummary, cam: str) -> View:
         return View(d.images[cam], cam, d.calibration[cam], d.sim_state)
@@ -125,12 +125,16 @@ class TetherPolicy:
         t0 = time.perf_counter()
         if d.episode not in self._demo_cross:
             m = self.cross_view_matcher.match(self._demo_view(d, a), d.keypoints[a], self._demo_view(d, b))
-            self._demo_cross[d.episode] = cross_view_distance(d.waypoints, m.pixels, d.calibration[b])
+            self._demo_cross[d.episode] = (
+                cross_view_distance(d.waypoints, m.pixels, d.calibration[b]),
+                np.linalg.norm(m.pixels - d.keypoints[b], axis=1),
+            )
         m = self.cross_view_matcher.match(obs[a], matches[a].pixels, obs[b])
         scene = cross_view_distance(targets, m.pixels, obs[b].calibration)
         offset = np.linalg.norm(m.pixels - matches[b].pixels, axis=1)
         clock["matching"] += time.perf_counter() - t0
-        return check_cross_view(self._demo_cross[d.episode], scene, offset, self.config.limits)
+        demo_distance, demo_offset = self._demo_cross[d.episode]
+        return check_cross_view(demo_distance, scene, np.abs(offset - demo_offset), self.config.limits)
 
     def assess(self, observation: dict[str, View], candidates: Sequence[int] | None = None
                ) -> tuple[list[DemoDiagnostics], dict[str, float]]:

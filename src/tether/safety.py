@@ -64,6 +64,10 @@ def check_cross_view(
 ) -> str | None:
     """Reject when a keypoint's cross-view consistency changed a lot between demo and scene.
 
+    ``scene_match_offset`` is how much further (px) the cross-view match lands from the other
+    view's keypoint in the scene than in the demo: a keypoint inside an object is seen on
+    different surface points from the two cameras, so only a change of that offset is suspect.
+
     A wrong correspondence can triangulate by coincidence; matching the keypoint into the other
     view of the same scene exposes it: its ray then passes far from the triangulated waypoint.
     """
@@ -73,5 +77,5 @@ def check_cross_view(
     if bad.size:
         k = int(bad[0])
         return (f"waypoint {k}: cross-view check failed (ray distance changed by {diff[k]:.3f} m, "
-                f"match {scene_match_offset[k]:.1f} px off)")
+                f"match {scene_match_offset[k]:.1f} px further off than in the demo)")
     return None
