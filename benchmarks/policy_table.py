@@ -60,6 +60,8 @@ def main() -> None:
     ap.add_argument("--num-demos", default="10,5,1")
     ap.add_argument("--columns", default="all")
     ap.add_argument("--baselines", default="replay,pose-oracle")
+    ap.add_argument("--cross-view", default=None,
+                    help="matcher for the cross-view safety check of tether/replay rows (default off)")
     args = ap.parse_args()
     demos = args.demos or args.out / "demos"
     cols = columns(args.columns)
@@ -77,8 +79,8 @@ def main() -> None:
             t0 = time.perf_counter()
             res = evaluate_policy(task, demos, trials=args.trials, seed=args.seed, policy=policy,
                                   correspondence=backend if backend != "none" else "oracle",
-                                  num_demos=k, variant=variant)
-            entry = {**res.summary(), "latency": latency_split(res), "wall_s": time.perf_counter() - t0,
+                                  num_demos=k, variant=variant, cross_view=args.cross_view)
+            entry = {**res.summary(), "cross_view": args.cross_view, "latency": latency_split(res), "wall_s": time.perf_counter() - t0,
                      "failures": [r.reason for r in res.results if not r.success]}
             if policy == "pose-oracle":
                 entry["correspondence"] = "none"
