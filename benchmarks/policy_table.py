@@ -80,7 +80,8 @@ def main() -> None:
             res = evaluate_policy(task, demos, trials=args.trials, seed=args.seed, policy=policy,
                                   correspondence=backend if backend != "none" else "oracle",
                                   num_demos=k, variant=variant, cross_view=args.cross_view)
-            entry = {**res.summary(), "cross_view": args.cross_view, "latency": latency_split(res), "wall_s": time.perf_counter() - t0,
+            entry = {**res.summary(), "cross_view": args.cross_view, "latency": latency_split(res),
+                     "wall_s": time.perf_counter() - t0,
                      "failures": [r.reason for r in res.results if not r.success]}
             if policy == "pose-oracle":
                 entry["correspondence"] = "none"
