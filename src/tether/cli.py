@@ -18,6 +18,8 @@ sim_app = typer.Typer(no_args_is_help=True, help="The simulated play world.")
 demos_app = typer.Typer(no_args_is_help=True, help="Scripted demonstrations and datasets.")
 app.add_typer(sim_app, name="sim")
 app.add_typer(demos_app, name="demos")
+play_app = typer.Typer(help="Autonomous functional play.", invoke_without_command=True)
+app.add_typer(play_app, name="play")
 console = Console(stderr=True)
 
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="Scene config (TOML).")]
@@ -221,6 +223,81 @@ def run_cmd(
         console.print(f"{task}: {status}; pictures in {out}")
     except TetherError as exc:
         _fail(exc)
+
+
+@play_app.callback()
+def play_cmd(
+    ctx: typer.Context,
+    out: Annotated[Path | None, typer.Option("--out", help="Play directory (resumed if it exists).")] = None,
+    attempts: Annotated[int, typer.Option("--attempts")] = 30,
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    planner: Annotated[str, typer.Option("--planner", help="symbolic, gemini or openai")] = "symbolic",
+    evaluator: Annotated[str, typer.Option("--evaluator", help="sim, gemini or openai")] = "sim",
+    correspondence: Annotated[str, typer.Option("--correspondence")] = "sift",
+    demos: Annotated[Path | None, typer.Option("--demos", help="Demos of every task.")] = None,
+    top_k: Annotated[int, typer.Option("--top-k")] = 3,
+    library: Annotated[Path | None, typer.Option("--library", help="Task library (TOML).")] = None,
+    no_grow: Annotated[bool, typer.Option("--no-grow", help="Keep play successes out of the demo library.")]
+    = False,
+    config: ConfigOpt = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
+) -> None:
+    """Run autonomous play for ATTEMPTS attempts in total (a rerun with the same --out resumes)."""
+    if ctx.invoked_subcommand is not None:
+        return
+    if out is None:
+        console.print("[bold red]error:[/] --out is required")
+        raise typer.Exit(code=2)
+    try:
+        from rich.live import Live
+
+        from tether.play.loop import PlayConfig, PlayLoop
+        from tether.play.report import write_report
+
+        cfg = PlayConfig(out=out, attempts=attempts, seed=seed, planner=planner, evaluator=evaluator,
+                         correspondence=correspondence, demos=demos, top_k=top_k,
+                         add_successes=not no_grow, library=library, scene=_load(config))
+
+        def table(stats) -> Table:
+            s = stats.summary()
+            t = Table(title=f"play {out}: {s['attempts']}/{attempts} attempts")
+            for col in ("attempts", "successes", "rate", "interventions", "attempts/h"):
+                t.add_column(col)
+            t.add_row(str(s["attempts"]), str(s["successes"]), f"{s['success_rate']:.0%}",
+                      str(s["interventions"]), f"{s['attempts_per_hour']:.0f}")
+            for task, v in s["per_task"].items():
+                t.add_row(f"  {task}", str(v["successes"]), f"of {v['attempts']}", "", "")
+            return t
+
+        loop = PlayLoop(cfg, log=lambda m: console.print(f"[dim]{m}[/]"))
+        with Live(table(loop.stats), console=console, refresh_per_second=2) as live:
+            loop.on_attempt = lambda _rec, stats: live.update(table(stats))
+            try:
+                stats = loop.run()
+            finally:
+                loop.close()
+        write_report(out)
+        console.print(f"report: {out / 'report' / 'report.md'}")
+        if as_json:
+            s = stats.summary()
+            print(json.dumps({k: s[k] for k in ("attempts", "successes", "success_rate", "interventions",
+                                                "attempts_per_hour", "per_task")}))
+    except TetherError as exc:
+        _fail(exc)
+
+
+@play_app.command("report")
+def play_report(out: Annotated[Path, typer.Argument(help="Play directory.")]) -> None:
+    """Write the play report (markdown, PNG, JSON) for a play directory."""
+    from tether.play.report import write_report
+
+    try:
+        rep = write_report(out)
+    except FileNotFoundError as exc:
+        _fail(exc)
+        return
+    console.print(f"{rep['attempts']} attempts, {rep['successes']} successes; "
+                  f"report in {out / 'report'}")
 
 
 @app.command("quickstart")

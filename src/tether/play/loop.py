@@ -306,8 +306,16 @@ class PlayLoop:
             self.world.pose_objects(records[-1]["scene_after"])
             self._settle()
         else:
-            rng = np.random.default_rng([self.cfg.seed, 0, 99])
+            self._fresh_scene(np.random.default_rng([self.cfg.seed, 0, 99]))
+
+    def _fresh_scene(self, rng: np.random.Generator) -> None:
+        """A random scene from which at least one library task can run (the reset after an
+        intervention, and the start of play)."""
+        for _ in range(50):
             self.world.reset(sample_layout(self.world, rng, None))
+            if self.library.available(role_locations(self.world)):
+                return
+        raise TetherError("no scene layout lets any task of the library run; check its preconditions")
 
     # --- one attempt -------------------------------------------------------------------------
 
@@ -395,10 +403,12 @@ class PlayLoop:
                     first, last = ep.first_frames(), ep.last_frames()
                     fut = self._pool.submit(self.evaluator.evaluate, first, last, spec)
         cause = sim_tasks.needs_intervention(w)
+        if cause is None and not self.library.available(role_locations(w)):
+            cause = "no task of the library can run from this scene"
         if cause is not None:
             rec["intervention"] = cause
             self.log(f"intervention: {cause}; resetting the scene")
-            w.reset(sample_layout(w, rng, None))
+            self._fresh_scene(rng)
         rec["scene_after"] = w.object_state()
         rec["wall_s"] = time.perf_counter() - t_start
         return rec, ep, fut
