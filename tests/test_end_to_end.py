@@ -47,7 +47,7 @@ def test_oracle_rollout_succeeds_and_pictures_are_written(demos, tmp_path):
     res = evaluate_policy(TASK, demos, trials=2, seed=0, policy="tether", correspondence="oracle")
     assert res.trials == 2 and res.successes >= 1
     assert res.summary()["success_rate"] == res.successes / 2
-    rep = run_with_pictures(TASK, demos, tmp_path, seed=0, video=False)
+    rep = run_with_pictures(TASK, demos, tmp_path, seed=0, correspondence="oracle", video=False)
     assert rep["success"], rep.get("reason")
     for name in ("correspondences.png", "trajectory.png", "rollout.png"):
         assert (tmp_path / name).stat().st_size > 10_000

@@ -169,7 +169,7 @@ def eval_cmd(
     trials: Annotated[int, typer.Option("--trials")] = 20,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     policy: Annotated[str, typer.Option("--policy", help="tether, replay or pose-oracle")] = "tether",
-    correspondence: Annotated[str, typer.Option("--correspondence")] = "oracle",
+    correspondence: Annotated[str, typer.Option("--correspondence")] = "sift",
     num_demos: Annotated[int, typer.Option("--num-demos")] = 10,
     variant: VariantOpt = None,
     config: ConfigOpt = None,
@@ -208,7 +208,7 @@ def run_cmd(
     demos: Annotated[Path, typer.Option("--demos")],
     out: Annotated[Path, typer.Option("--out")],
     seed: Annotated[int, typer.Option("--seed")] = 0,
-    correspondence: Annotated[str, typer.Option("--correspondence")] = "oracle",
+    correspondence: Annotated[str, typer.Option("--correspondence")] = "sift",
     variant: VariantOpt = None,
     config: ConfigOpt = None,
 ) -> None:
@@ -305,7 +305,7 @@ def quickstart(
     out: Annotated[Path, typer.Option("--out")] = Path("runs/default"),
     num: Annotated[int, typer.Option("--num", help="Demos per task.")] = 5,
     seed: Annotated[int, typer.Option("--seed")] = 0,
-    correspondence: Annotated[str, typer.Option("--correspondence")] = "oracle",
+    correspondence: Annotated[str, typer.Option("--correspondence")] = "sift",
     config: ConfigOpt = None,
 ) -> None:
     """The default job: a snapshot, demos of every task (recorded if missing), and one warped

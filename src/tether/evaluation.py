@@ -29,6 +29,8 @@ from tether.sim.world import SimWorld
 from tether.summary import DemoSummary, load_summaries
 
 POLICIES = ("tether", "replay", "pose-oracle")
+# the best non-oracle backend in benchmarks/policy_table.py (see the README)
+DEFAULT_CORRESPONDENCE = "sift"
 TRIAL_SALT = 7919
 
 
@@ -143,7 +145,7 @@ def evaluate_policy(
     trials: int = 20,
     seed: int = 0,
     policy: str = "tether",
-    correspondence: str = "oracle",
+    correspondence: str = DEFAULT_CORRESPONDENCE,
     num_demos: int = 10,
     variant: str | None = None,
     config: SceneConfig | None = None,
@@ -217,7 +219,7 @@ def run_with_pictures(
     out: str | Path,
     *,
     seed: int = 0,
-    correspondence: str = "oracle",
+    correspondence: str = DEFAULT_CORRESPONDENCE,
     num_demos: int = 10,
     variant: str | None = None,
     config: SceneConfig | None = None,

@@ -49,7 +49,7 @@ class DenseConfig:
     back_penalty: float = 0.25  # confidence factor for a failed back-match
     change: ChangeMaskConfig = field(default_factory=ChangeMaskConfig)
     use_change_mask: bool = True
-    cache_size: int = 8  # descriptor maps kept (source and target images)
+    cache_size: int = 32  # descriptor maps kept: 10 demos x 2 views plus the scene
 
     def __post_init__(self) -> None:
         if self.subpixel not in ("parabola", "softargmax"):
