@@ -18,7 +18,8 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/tether quickstart --out runs/default
+	$(BIN)/tether quickstart --out runs/default --num 10
+	$(BIN)/tether play --out runs/default/play --demos runs/default/demos --attempts 30
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
