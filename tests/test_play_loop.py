@@ -111,3 +111,40 @@ def test_resume_after_sigkill_loses_and_duplicates_nothing(setup, tmp_path):
     assert len(attempts_in_ds) == len(set(attempts_in_ds)) == stats.executed
     assert sorted(attempts_in_ds) == [r["attempt"] for r in recs if r["executed"]]
     json.dumps(stats.summary())
+
+
+class YesVLM:
+    """A judge that always says yes: its verdicts are compared with the simulator's truth."""
+
+    name = "yes-vlm"
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def evaluate(self, before, after, task):
+        from tether.play.interfaces import Verdict
+
+        self.calls += 1
+        assert set(before) == set(after) == {"left", "right", "wrist"}
+        return Verdict(True, "looks done", self.name)
+
+
+def test_vlm_verdicts_run_in_the_background_and_are_scored_against_truth(setup, tmp_path):
+    from tether.play.report import write_report
+
+    demos, lib = setup
+    loop = PlayLoop(_config(tmp_path, demos, lib, 2))
+    judge = YesVLM()
+    loop.evaluator = judge
+    stats = loop.run()
+    loop.close()
+    recs = read_log(tmp_path / LOG_NAME)
+    executed = [r for r in recs if r["executed"]]
+    assert judge.calls == len(executed) and stats.successes == len(executed)
+    assert all(r["evaluator"] == "yes-vlm" and r["verdict"] is True for r in executed)
+    rep = write_report(tmp_path)
+    conf = rep["confusion"]
+    assert conf["n"] == len(executed)
+    assert conf["tp"] == sum(r["truth"] for r in executed)
+    assert conf["fp"] == sum(not r["truth"] for r in executed)
+    assert (tmp_path / "report" / "cumulative.png").exists()
