@@ -24,6 +24,7 @@ def execute(
 ) -> tuple[Episode | None, bool]:
     """Run ``actions`` open-loop; returns (episode or None, success from the predicates)."""
     start = world.object_poses()
+    initial = world.object_state()
     calib = world.calibrations() if record else {}
     frames: dict[str, list[NDArray[np.uint8]]] = {c: [] for c in world.camera_names}
     states: list[NDArray[np.float64]] = []
@@ -49,9 +50,7 @@ def execute(
     meta = {
         "variant": world.variant,
         "roles": {"fruit": world.fruit, "container": world.container},
-        "initial_objects": {
-            n: {"position": p.position.tolist(), "quat": p.quat.tolist()} for n, p in start.items()
-        },
+        "initial_objects": initial,
         "final_objects": world.object_state(),
         **(metadata or {}),
     }
