@@ -148,3 +148,17 @@ def test_vlm_verdicts_run_in_the_background_and_are_scored_against_truth(setup, 
     assert conf["tp"] == sum(r["truth"] for r in executed)
     assert conf["fp"] == sum(not r["truth"] for r in executed)
     assert (tmp_path / "report" / "cumulative.png").exists()
+
+
+def test_correspondence_check_judges_attempts(setup, tmp_path):
+    demos, lib = setup
+    cfg = _config(tmp_path, demos, lib, 2)
+    cfg.evaluator = "correspondence"
+    loop = PlayLoop(cfg)
+    stats = loop.run()
+    loop.close()
+    recs = [r for r in read_log(tmp_path / LOG_NAME) if r["executed"]]
+    assert stats.attempts == 2 and recs
+    for r in recs:
+        assert r["evaluator"] == "correspondence" and "from the release point" in r["verdict_reason"]
+        assert isinstance(r["verdict"], bool) and isinstance(r["truth"], bool)

@@ -232,7 +232,8 @@ def play_cmd(
     attempts: Annotated[int, typer.Option("--attempts")] = 30,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     planner: Annotated[str, typer.Option("--planner", help="symbolic, gemini or openai")] = "symbolic",
-    evaluator: Annotated[str, typer.Option("--evaluator", help="sim, gemini or openai")] = "sim",
+    evaluator: Annotated[str, typer.Option("--evaluator", help="sim, correspondence, gemini or openai")]
+    = "sim",
     correspondence: Annotated[str, typer.Option("--correspondence")] = "sift",
     demos: Annotated[Path | None, typer.Option("--demos", help="Demos of every task.")] = None,
     top_k: Annotated[int, typer.Option("--top-k")] = 3,

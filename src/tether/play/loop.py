@@ -180,11 +180,13 @@ class PlayLoop:
         self.demo_root = self._ensure_demos()
         self.play_ds = open_or_create(self.out / "play", self.world)
         self.log_path = self.out / LOG_NAME
+        self._matcher = None
         self.planner = self._make_planner()
         self.fallback = SymbolicPlanner(self.library, lambda: role_locations(self.world))
         self.evaluator = self._make_evaluator()
         self.sim_truth = SimEvaluator(self.world)
         self.bandit = UCBBandit()
+        self._final_frames: dict[str, tuple[dict[str, np.ndarray], dict[str, Any]]] = {}
         self.stats = PlayStats()
         self.success_counts: Counter[str] = Counter()
         self.summaries: dict[str, list[DemoSummary]] = {}
@@ -192,7 +194,6 @@ class PlayLoop:
         self.policies: dict[str, TetherPolicy] = {}
         self.records: list[dict[str, Any]] = []
         self._pool = ThreadPoolExecutor(max_workers=1)
-        self._matcher = None
         self._load_library()
         self._resume()
 
@@ -230,6 +231,10 @@ class PlayLoop:
         name = self.cfg.evaluator
         if name == "sim":
             return SimEvaluator(self.world)
+        if name == "correspondence":
+            from tether.play.correspondence_check import CorrespondenceEvaluator
+
+            return CorrespondenceEvaluator(self._matcher_for(), **self.cfg.evaluator_kwargs)
         from tether.vlm.backends import make_evaluator
 
         return make_evaluator(name, **self.cfg.evaluator_kwargs)
@@ -398,6 +403,20 @@ class PlayLoop:
                 if isinstance(self.evaluator, SimEvaluator):
                     fut = Future()
                     fut.set_result(self.evaluator.evaluate({}, {}, spec))
+                elif self.evaluator.name == "correspondence":
+                    # synchronous: it shares the policy's matcher, which is not thread-safe
+                    assert ep is not None
+                    demo = next(d for d in self.summaries[task] if d.episode == plan.source)
+                    final, final_state = self._demo_final(arm, demo)
+                    after_state = {"objects": w.object_state(), "roles": {"fruit": w.fruit,
+                                                                         "container": w.container}}
+                    self.evaluator.bind(demo, final, plan.targets[-1], w.calibrations(),  # type: ignore[attr-defined]
+                                        final_state, after_state)
+                    fut = Future()
+                    try:
+                        fut.set_result(self.evaluator.evaluate(ep.first_frames(), ep.last_frames(), spec))
+                    except EvaluatorError as exc:
+                        fut.set_exception(exc)
                 else:
                     assert ep is not None
                     first, last = ep.first_frames(), ep.last_frames()
@@ -412,6 +431,19 @@ class PlayLoop:
         rec["scene_after"] = w.object_state()
         rec["wall_s"] = time.perf_counter() - t_start
         return rec, ep, fut
+
+    def _demo_final(self, arm: str, demo: DemoSummary) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """A source demo's final frames and final scene state (read once, then cached)."""
+        if arm not in self._final_frames:
+            kind, idx = arm.split(":")
+            ds = EpisodeDataset.open(self.demo_root) if kind == "demo" else self.play_ds
+            meta = ds.episodes_meta()[int(idx)]
+            n = int(meta["length"])
+            frames = {c: ds.read_frames(int(idx), c, [n - 1])[0] for c in demo.cameras}
+            md = meta.get("metadata") or {}
+            state = {"objects": md.get("final_objects", {}), "roles": md.get("roles", {})}
+            self._final_frames[arm] = (frames, state)
+        return self._final_frames[arm]
 
     def _commit(self, rec: dict[str, Any], ep: Any, fut: Future[Verdict] | None) -> None:
         if fut is not None:
