@@ -58,7 +58,7 @@ def test_short_play_run_records_every_executed_attempt(setup, tmp_path):
         assert r["task"] in ("pineapple-table-bowl", "pineapple-bowl-table")
         if r["executed"]:
             assert r["verdict"] == r["truth"]  # the sim evaluator is the simulator's truth
-            assert r["arm"] in r["candidates"] and len(r["candidates"]) <= 3
+            assert (r["arm"] in r["candidates"] or r.get("widened")) and len(r["candidates"]) <= 3
     assert stats.successes == sum(bool(r.get("verdict")) for r in recs)
 
 

@@ -384,13 +384,22 @@ class PlayLoop:
             rec["candidates"] = candidates
             try:
                 t0 = time.perf_counter()
-                plan = self._policy(task).plan(observe(w), [self.arms[task][a] for a in candidates])
+                obs = observe(w)
+                policy = self._policy(task)
+                try:
+                    plan = policy.plan(obs, [self.arms[task][a] for a in candidates])
+                except NoFeasibleDemoError:
+                    if len(candidates) == len(arms):
+                        raise
+                    # none of the bandit's picks fits this scene: widen to the whole library
+                    rec["widened"] = True
+                    plan = policy.plan(obs)
                 rec["decision_s"] = time.perf_counter() - t0
             except NoFeasibleDemoError as exc:
                 rec["infeasible"] = True
                 rec["reason"] = str(exc)[:500]
             else:
-                arm = next(a for a in candidates if self.arms[task][a] == plan.source)
+                arm = next(a for a, pid in self.arms[task].items() if pid == plan.source)
                 rec["arm"] = arm
                 self.sim_truth.begin()
                 if isinstance(self.evaluator, SimEvaluator):
