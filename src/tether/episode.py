@@ -91,8 +91,3 @@ class Episode:
 
     def last_frames(self) -> dict[str, NDArray[np.uint8]]:
         return {cam: fr[-1] for cam, fr in self.frames.items()}
-
-    def gripper_toggles(self) -> NDArray[np.int64]:
-        """Row indices where the gripper command changes (the new value starts at that row)."""
-        g = self.actions[:, 7] > 0.5
-        return np.flatnonzero(g[1:] != g[:-1]) + 1

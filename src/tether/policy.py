@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from tether.correspondence.base import Matcher, MatchResult, View
 from tether.errors import TetherError
-from tether.geometry import project, triangulate_midpoint
+from tether.geometry import triangulate_midpoint
 from tether.safety import (
     SafetyLimits,
     check_cross_view,
@@ -183,9 +183,3 @@ def observe(world: object, cameras: Sequence[str] = ("left", "right")) -> dict[s
     state = {"objects": world.object_state(), "variant": world.variant,
              "roles": {"fruit": world.fruit, "container": world.container}}
     return {c: View(imgs[c], c, world.calibration(c), state) for c in cameras}
-
-
-def keypoints_in(view: View, points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Project 3-D points into a calibrated view (for figures)."""
-    assert view.calibration is not None
-    return project(view.calibration, points)[0]

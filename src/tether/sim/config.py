@@ -113,9 +113,6 @@ class SceneConfig:
             self, fruit=swap.get("fruit", self.fruit), container=swap.get("container", self.container)
         )
 
-    def with_overrides(self, **kwargs: Any) -> SceneConfig:
-        return replace(self, **kwargs)
-
 
 # --- parsing helpers ---------------------------------------------------------------------------
 
