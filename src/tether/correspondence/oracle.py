@@ -4,7 +4,9 @@ For each source pixel the oracle re-renders the source scene's depth and segment
 pixel to the 3-D surface point it shows, moves that point with the body it lies on (objects move
 rigidly between the two scenes; the table, shelf and robot do not), projects it into the target
 camera, and checks the target depth there: a point hidden behind something gets confidence 0.
-Objects are paired by role (fruit, container), so a pineapple demo maps onto an apple scene.
+Objects are paired by role (fruit, container), so a pineapple demo maps onto an apple scene; when
+the two differ in size, points keep their place relative to the object (the same spot a perfect
+semantic matcher would pick: the middle of a small strawberry, not a point in the air above it).
 
 Rotationally symmetric objects (fruit, bowl, cup: any turn about their axis; basket and boxes:
 quarter turns) have no "same point" after a turn, and a camera sees the same spot again. The
@@ -82,6 +84,18 @@ class OracleMatcher:
         out.update({k: v for k, v in objs.items() if k in self.world.object_names})
         return out
 
+    def _size_ratios(self, state: dict[str, Any]) -> dict[str, NDArray[np.float64]]:
+        """Per world object, (radius, radius, height) of it over the source scene's object."""
+        cfg = self.world.config.objects
+        roles = state.get("roles") or {}
+        out = {}
+        for role, mine in (("fruit", self.world.fruit), ("container", self.world.container)):
+            theirs = roles.get(role, mine)
+            if theirs != mine and theirs in cfg:
+                a, b = cfg[mine], cfg[theirs]
+                out[mine] = np.array([a.radius / b.radius, a.radius / b.radius, a.height / b.height])
+        return out
+
     def _render(self, state: dict[str, Any], cam: str) -> tuple[NDArray, NDArray]:
         w = self.world
         qpos = w.data.qpos
@@ -121,6 +135,7 @@ class OracleMatcher:
             tgt_objs = self._objects_for_world(target.sim_state)
         finally:
             w.set_state(saved)
+        scales = self._size_ratios(source.sim_state)
         moved = X.copy()
         for k, g in enumerate(geoms):
             if g < 0:
@@ -132,7 +147,7 @@ class OracleMatcher:
                 order = SYMMETRY_ORDER.get(w.config.objects[body].kind, 1)
                 if order != 1:
                     Rt = symmetric_target_rotation(Rs, Rt, order)
-                moved[k] = Rt @ (Rs.T @ (X[k] - ps)) + pt
+                moved[k] = Rt @ (scales.get(body, np.ones(3)) * (Rs.T @ (X[k] - ps))) + pt
         uv, zt = project(target.calibration, moved)
         ok = inside(uv, target) & (zt > 0) & (geoms >= 0)
         conf = np.zeros(len(px))
