@@ -46,6 +46,7 @@ from tether.summary import DemoSummary, load_summaries, summarize
 
 LOG_NAME = "play_log.jsonl"
 PLAY_EPISODE_OFFSET = 1_000_000  # play episodes' ids in the policy, apart from the demos'
+NO_PROGRESS_ATTEMPTS = 8  # failures of the same task in a row that count as an intervention
 
 
 @dataclass
@@ -380,26 +381,27 @@ class PlayLoop:
             task = reply.tasks[0]
             rec.update(task=task, plan=reply.tasks, planner=reply.backend, privileged_plan=reply.privileged)
             arms = list(self.arms.get(task, {}))
-            candidates = self.bandit.select(task, arms, self.cfg.top_k, rng) if arms else []
-            rec["candidates"] = candidates
             try:
                 t0 = time.perf_counter()
                 obs = observe(w)
                 policy = self._policy(task)
-                try:
-                    plan = policy.plan(obs, [self.arms[task][a] for a in candidates])
-                except NoFeasibleDemoError:
-                    if len(candidates) == len(arms):
-                        raise
-                    # none of the bandit's picks fits this scene: widen to the whole library
-                    rec["widened"] = True
-                    plan = policy.plan(obs)
+                # the bandit picks among the demos that fit this scene, so an infeasible pick never
+                # wastes an attempt and a failing favourite cannot trap play in one scene
+                diags, _ = policy.assess(obs)
+                ok = {g.episode for g in diags if g.feasible}
+                feasible = [a for a in arms if self.arms[task][a] in ok]
+                if not feasible:
+                    why = "; ".join(f"demo {g.episode}: {g.reason}" for g in diags[:3])
+                    raise NoFeasibleDemoError(f"no feasible demo ({why})", diags)
+                candidates = self.bandit.select(task, feasible, self.cfg.top_k, rng)
+                rec["candidates"] = candidates
+                plan = policy.plan(obs, [self.arms[task][a] for a in candidates])
                 rec["decision_s"] = time.perf_counter() - t0
             except NoFeasibleDemoError as exc:
                 rec["infeasible"] = True
                 rec["reason"] = str(exc)[:500]
             else:
-                arm = next(a for a, pid in self.arms[task].items() if pid == plan.source)
+                arm = next(a for a in candidates if self.arms[task][a] == plan.source)
                 rec["arm"] = arm
                 self.sim_truth.begin()
                 if isinstance(self.evaluator, SimEvaluator):
@@ -433,6 +435,8 @@ class PlayLoop:
         cause = sim_tasks.needs_intervention(w)
         if cause is None and not self.library.available(role_locations(w)):
             cause = "no task of the library can run from this scene"
+        if cause is None and self._no_progress(rec):
+            cause = f"no progress in {NO_PROGRESS_ATTEMPTS} attempts"
         if cause is not None:
             rec["intervention"] = cause
             self.log(f"intervention: {cause}; resetting the scene")
@@ -440,6 +444,15 @@ class PlayLoop:
         rec["scene_after"] = w.object_state()
         rec["wall_s"] = time.perf_counter() - t_start
         return rec, ep, fut
+
+    def _no_progress(self, rec: dict[str, Any]) -> bool:
+        """The same scene and no success for NO_PROGRESS_ATTEMPTS attempts: a human would step in."""
+        recent = [*self.records[-(NO_PROGRESS_ATTEMPTS - 1):], rec]
+        if len(recent) < NO_PROGRESS_ATTEMPTS or any(r.get("verdict") or r.get("truth") for r in recent):
+            return False
+        if any(r.get("intervention") for r in recent[:-1]):
+            return False
+        return len({r.get("task") for r in recent}) == 1
 
     def _demo_final(self, arm: str, demo: DemoSummary) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """A source demo's final frames and final scene state (read once, then cached)."""
