@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tether.errors import SimError
+from tether.sim.scene import BOTTOM_THICKNESS
 from tether.sim.world import ObjectPose, SimWorld
 
 DISTURB_TOLERANCE = 0.05  # m an uninvolved object may be nudged
@@ -71,12 +72,26 @@ def is_upright(pose: ObjectPose) -> bool:
 
 
 def in_container(world: SimWorld, fruit_pose: ObjectPose | None = None) -> bool:
+    """The fruit's centre lies inside the container's cavity (a cone from floor to rim).
+
+    The centre, not the base, decides: a fruit lying on its side against the outside of the
+    wall has its base near the container's axis but its centre outside the cavity.
+    """
     f = fruit_pose or world.object_pose(world.fruit)
     c = world.object_pose(world.container)
     cfg = world.config.objects[world.container]
-    horiz = np.linalg.norm(f.position[:2] - c.position[:2])
-    dz = f.position[2] - c.position[2]
-    return bool(horiz < cfg.radius * 0.9 and -0.01 < dz < cfg.height + 0.02)
+    fcfg = world.config.objects[world.fruit]
+    half = 0.5 * fcfg.height * (0.78 if fcfg.kind == "pineapple" else 1.0)
+    centre = f.position + half * f.up
+    rel = centre - c.position
+    # container frame: height along its own axis, distance from that axis
+    along = float(rel @ c.up)
+    radial = float(np.linalg.norm(rel - along * c.up))
+    if not (BOTTOM_THICKNESS - 0.005 < along < cfg.height + 0.03):
+        return False
+    s = np.clip(along / cfg.height, 0.0, 1.0)
+    wall = cfg.bottom_radius + (cfg.radius - cfg.bottom_radius) * s
+    return bool(radial < wall)
 
 
 def on_shelf(world: SimWorld, pose: ObjectPose) -> bool:
