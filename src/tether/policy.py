@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -93,18 +94,34 @@ class TetherPolicy:
     def _demo_view(self, d: DemoSummary, cam: str) -> View:
         return View(d.images[cam], cam, d.calibration[cam], d.sim_state)
 
-    def _assess(self, d: DemoSummary, obs: dict[str, View], clock: dict[str, float]) -> DemoDiagnostics:
+    def _match_all(self, pool: list[DemoSummary], obs: dict[str, View]) -> list[dict[str, MatchResult]]:
+        """Every demo's keypoints matched into both views.
+
+        A matcher that declares ``parallel_views`` (its state is per image) runs one thread per
+        camera: OpenCV and torch release the GIL, so the two views use both cores.
+        """
+        cams = self.config.cameras
+
+        def view(c: str) -> list[MatchResult]:
+            return [self.matcher.match(self._demo_view(d, c), d.keypoints[c], obs[c]) for d in pool]
+
+        if getattr(self.matcher, "parallel_views", False):
+            with ThreadPoolExecutor(max_workers=len(cams)) as ex:
+                per_cam = dict(zip(cams, ex.map(view, cams), strict=True))
+        else:
+            per_cam = {c: view(c) for c in cams}
+        return [{c: per_cam[c][i] for c in cams} for i in range(len(pool))]
+
+    def _assess(self, d: DemoSummary, obs: dict[str, View], clock: dict[str, float],
+                matches: dict[str, MatchResult]) -> DemoDiagnostics:
         cfg = self.config
         a, b = cfg.cameras
-        t0 = time.perf_counter()
-        matches = {c: self.matcher.match(self._demo_view(d, c), d.keypoints[c], obs[c]) for c in (a, b)}
         t1 = time.perf_counter()
         targets, gaps = triangulate_midpoint(
             obs[a].calibration, matches[a].pixels, obs[b].calibration, matches[b].pixels
         )
         targets = np.atleast_2d(targets)
         t2 = time.perf_counter()
-        clock["matching"] += t1 - t0
         clock["triangulation"] += t2 - t1
         reason = check_ray_gaps(gaps, cfg.limits)
         if reason is None:
@@ -148,7 +165,10 @@ class TetherPolicy:
         if not pool:
             raise TetherError(f"none of the candidate demos {list(candidates or [])} is loaded")
         clock = {"matching": 0.0, "triangulation": 0.0, "warping": 0.0}
-        return [self._assess(d, observation, clock) for d in pool], clock
+        t0 = time.perf_counter()
+        matches = self._match_all(pool, observation)
+        clock["matching"] += time.perf_counter() - t0
+        return [self._assess(d, observation, clock, m) for d, m in zip(pool, matches, strict=True)], clock
 
     def plan(self, observation: dict[str, View], candidates: Sequence[int] | None = None) -> Plan:
         """The warped plan from the best feasible demo; raises :class:`NoFeasibleDemoError`."""

@@ -184,6 +184,7 @@ class ClassicalMatcher:
     """Dense RootSIFT matcher restricted to the changed region; weight-free and CPU-only."""
 
     name = "sift"
+    parallel_views = True  # caches are per image, so the two cameras can be matched concurrently
 
     def __init__(self, config: SiftConfig | None = None) -> None:
         self.config = config or SiftConfig()
