@@ -61,6 +61,21 @@ def change_mask(source: NDArray[np.uint8], target: NDArray[np.uint8],
     return mask
 
 
+def split_unchanged(
+    px: FloatArray, ok: BoolArray, mask: BoolArray | None
+) -> tuple[FloatArray, IntArray]:
+    """Confidence 1 for in-image queries on unchanged pixels (they map to themselves), and the
+    indices of the queries that still need a search."""
+    conf = np.zeros(len(px))
+    if mask is None:
+        return conf, np.flatnonzero(ok)
+    h, w = mask.shape
+    qi = np.round(px).astype(np.int64)
+    static = ok & ~mask[np.clip(qi[:, 1], 0, h - 1), np.clip(qi[:, 0], 0, w - 1)]
+    conf[static] = 1.0  # the patch around it is pixel-identical in both images
+    return conf, np.flatnonzero(ok & ~static)
+
+
 @dataclass(frozen=True)
 class SiftConfig:
     """Parameters of :class:`ClassicalMatcher`; pixel sizes are at ``reference_width``."""
@@ -296,21 +311,13 @@ class ClassicalMatcher:
         cfg = self.config
         px = check_pixels(pixels, source)
         out = px.copy()
-        conf = np.zeros(len(px))
         ok = inside(px, source)
         if not ok.any():
-            return MatchResult(out, conf)
+            return MatchResult(out, np.zeros(len(px)))
         mask = change_mask(source.image, target.image, cfg.change) if cfg.use_change_mask else None
         same_camera = source.image.shape == target.image.shape
         q_int = np.round(px).astype(np.int64)
-        if mask is not None:
-            mh, mw = mask.shape
-            vi, ui = np.clip(q_int[:, 1], 0, mh - 1), np.clip(q_int[:, 0], 0, mw - 1)
-            static = ok & ~mask[vi, ui]
-            conf[static] = 1.0  # the patch around it is pixel-identical in both images
-            todo = np.flatnonzero(ok & ~static)
-        else:
-            todo = np.flatnonzero(ok)
+        conf, todo = split_unchanged(px, ok, mask)
         if len(todo) == 0:
             return MatchResult(out, conf)
 

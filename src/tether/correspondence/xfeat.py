@@ -26,7 +26,7 @@ import torch.nn.functional as nnf
 from numpy.typing import NDArray
 
 from tether.correspondence.base import MatchResult, View, check_pixels, inside
-from tether.correspondence.classical import ChangeMaskConfig, change_mask
+from tether.correspondence.classical import ChangeMaskConfig, change_mask, split_unchanged
 
 FloatArray = NDArray[np.float64]
 
@@ -224,17 +224,9 @@ class DenseMapMatcher:
         cfg = self.config
         px = check_pixels(pixels, source)
         out = px.copy()
-        conf = np.zeros(len(px))
         ok = inside(px, source)
         mask = change_mask(source.image, target.image, cfg.change) if cfg.use_change_mask else None
-        if mask is not None:
-            qi = np.round(px).astype(int)
-            h, w = mask.shape
-            static = ok.copy()
-            static[ok] = ~mask[np.clip(qi[ok, 1], 0, h - 1), np.clip(qi[ok, 0], 0, w - 1)]
-            conf[static] = 1.0  # the patch around it is pixel-identical in both images
-            ok &= ~static
-        todo = np.flatnonzero(ok)
+        conf, todo = split_unchanged(px, ok, mask)
         if len(todo) == 0:
             return MatchResult(out, conf)
         same_camera = source.image.shape == target.image.shape
