@@ -28,8 +28,8 @@ CLIENTS: dict[str, type[GeminiClient] | type[OpenAIClient]] = {"gemini": GeminiC
 _BACKEND_KEYS = frozenset({"thinking_budget", "timeout_s", "max_side", "cameras"})
 
 
-class VLMPlanner:
-    """Plans with a VLM. Thinking is off by default (budget 0), as in the paper: planning is easy."""
+class _VLMBackend:
+    """What planner and evaluator share: the client, its request settings, the last prompt."""
 
     privileged = False
 
@@ -37,8 +37,8 @@ class VLMPlanner:
         self,
         client: VLMClient,
         *,
-        thinking_budget: int | None = 0,
-        timeout_s: float = 60.0,
+        thinking_budget: int | None,
+        timeout_s: float,
         max_side: int | None = DEFAULT_MAX_SIDE,
         cameras: Sequence[str] | None = None,
     ) -> None:
@@ -49,6 +49,14 @@ class VLMPlanner:
         self.max_side = max_side
         self.cameras = None if cameras is None else tuple(cameras)
         self.last_prompt = ""
+
+
+class VLMPlanner(_VLMBackend):
+    """Plans with a VLM. Thinking is off by default (budget 0), as in the paper: planning is easy."""
+
+    def __init__(self, client: VLMClient, *, thinking_budget: int | None = 0, timeout_s: float = 60.0,
+                 **kw: Any) -> None:
+        super().__init__(client, thinking_budget=thinking_budget, timeout_s=timeout_s, **kw)
 
     def plan(self, images: Images, target: str, tasks: list[TaskSpec]) -> PlanReply:
         """A validated plan ending in ``target``; :class:`PlannerError` on any failure."""
@@ -72,27 +80,12 @@ class VLMPlanner:
             raise PlannerError(f"{self.name} planner failed: {type(exc).__name__}: {exc}") from exc
 
 
-class VLMEvaluator:
+class VLMEvaluator(_VLMBackend):
     """Judges success from first and last frames of every camera; thinks (budget 4096) as in the paper."""
 
-    privileged = False
-
-    def __init__(
-        self,
-        client: VLMClient,
-        *,
-        thinking_budget: int | None = 4096,
-        timeout_s: float = 120.0,
-        max_side: int | None = DEFAULT_MAX_SIDE,
-        cameras: Sequence[str] | None = None,
-    ) -> None:
-        self.client = client
-        self.name = client.name
-        self.thinking_budget = thinking_budget
-        self.timeout_s = timeout_s
-        self.max_side = max_side
-        self.cameras = None if cameras is None else tuple(cameras)
-        self.last_prompt = ""
+    def __init__(self, client: VLMClient, *, thinking_budget: int | None = 4096, timeout_s: float = 120.0,
+                 **kw: Any) -> None:
+        super().__init__(client, thinking_budget=thinking_budget, timeout_s=timeout_s, **kw)
 
     def evaluate(self, before: Images, after: Images, task: TaskSpec) -> Verdict:
         """A validated verdict for ``task``; :class:`EvaluatorError` on any failure."""
