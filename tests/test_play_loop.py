@@ -162,3 +162,21 @@ def test_correspondence_check_judges_attempts(setup, tmp_path):
     for r in recs:
         assert r["evaluator"] == "correspondence" and "from the release point" in r["verdict_reason"]
         assert isinstance(r["verdict"], bool) and isinstance(r["truth"], bool)
+
+
+def test_no_progress_is_an_intervention_only_when_nothing_changes(setup, tmp_path):
+    import copy
+
+    demos, lib = setup
+    loop = PlayLoop(_config(tmp_path, demos, lib, 1))
+    scene = loop.world.object_state()
+    loop.records = [{"attempt": i, "scene_after": scene, "verdict": False, "truth": False} for i in range(7)]
+    assert loop._no_progress({"attempt": 7})
+    moved = copy.deepcopy(scene)
+    moved[loop.world.fruit]["position"][0] += 0.05
+    loop.records[0]["scene_after"] = moved
+    assert not loop._no_progress({"attempt": 7})
+    loop.records[0]["scene_after"] = scene
+    loop.records[3]["truth"] = True
+    assert not loop._no_progress({"attempt": 7})
+    loop.close()

@@ -46,7 +46,7 @@ from tether.summary import DemoSummary, load_summaries, summarize
 
 LOG_NAME = "play_log.jsonl"
 PLAY_EPISODE_OFFSET = 1_000_000  # play episodes' ids in the policy, apart from the demos'
-NO_PROGRESS_ATTEMPTS = 8  # failures of the same task in a row that count as an intervention
+NO_PROGRESS_ATTEMPTS = 8  # attempts without success or change that count as an intervention
 
 
 @dataclass
@@ -446,13 +446,18 @@ class PlayLoop:
         return rec, ep, fut
 
     def _no_progress(self, rec: dict[str, Any]) -> bool:
-        """The same scene and no success for NO_PROGRESS_ATTEMPTS attempts: a human would step in."""
+        """No success and no object moved more than 2 cm over NO_PROGRESS_ATTEMPTS attempts:
+        the scene is stuck where no task works, and a human would step in."""
         recent = [*self.records[-(NO_PROGRESS_ATTEMPTS - 1):], rec]
         if len(recent) < NO_PROGRESS_ATTEMPTS or any(r.get("verdict") or r.get("truth") for r in recent):
             return False
         if any(r.get("intervention") for r in recent[:-1]):
             return False
-        return len({r.get("task") for r in recent}) == 1
+        first = recent[0].get("scene_after") or {}
+        now = self.world.object_state()
+        moved = [np.linalg.norm(np.subtract(now[n]["position"], first[n]["position"]))
+                 for n in now if n in first]
+        return bool(moved) and max(moved) < 0.02
 
     def _demo_final(self, arm: str, demo: DemoSummary) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """A source demo's final frames and final scene state (read once, then cached)."""
