@@ -26,6 +26,14 @@ ConfigOpt = Annotated[Path | None, typer.Option("--config", help="Scene config (
 VariantOpt = Annotated[str | None, typer.Option("--variant", help="apple, strawberry, basket, cup")]
 
 
+def _bar(status: bool = False) -> Progress:
+    """A progress bar on stderr; with a ``status`` column when asked."""
+    cols = [TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn()]
+    if status:
+        cols.append(TextColumn("{task.fields[status]}"))
+    return Progress(*cols, TimeElapsedColumn(), console=console)
+
+
 def _fail(exc: Exception) -> None:
     console.print(f"[bold red]error:[/] {exc}")
     raise typer.Exit(code=2)
@@ -91,10 +99,7 @@ def demos_record(
     try:
         from tether.sim.demos import record_demos
 
-        with Progress(
-            TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-            TextColumn("{task.fields[status]}"), TimeElapsedColumn(), console=console,
-        ) as bar:
+        with _bar(True) as bar:
             tid = bar.add_task(task, total=num, status="")
 
             def on_attempt(attempts: int, successes: int, ok: bool) -> None:
@@ -181,8 +186,7 @@ def eval_cmd(
     try:
         from tether.evaluation import evaluate_policy
 
-        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TextColumn("{task.fields[status]}"), TimeElapsedColumn(), console=console) as bar:
+        with _bar(True) as bar:
             tid = bar.add_task(f"{policy} {task}", total=trials, status="")
             wins = [0]
 
@@ -321,8 +325,7 @@ def quickstart(
         sim_snapshot(out / "snapshot", config=config, seed=seed, variant=None, task=None,
                      distractors=None)
         demos = out / "demos"
-        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TimeElapsedColumn(), console=console) as bar:
+        with _bar() as bar:
             tid = bar.add_task("recording demos", total=num * len(TASK_NAMES))
             for task in TASK_NAMES:
                 have = 0
@@ -340,8 +343,7 @@ def quickstart(
         for task, i in first.items():
             save_image(out / "demo_sheets" / f"{task}.png", contact_sheet(ds.read(i)))
         reports = []
-        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TimeElapsedColumn(), console=console) as bar:
+        with _bar() as bar:
             tid = bar.add_task("warped rollouts", total=len(TASK_NAMES))
             for task in TASK_NAMES:
                 rep = run_with_pictures(task, demos, out / "rollouts" / task, seed=seed,
