@@ -20,9 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from tether.evaluation import evaluate_policy, latency_split
-from tether.sim.demos import record_demos
+from tether.sim.demos import ensure_demos
 from tether.sim.tasks import TASK_NAMES
-from tether.summary import load_summaries
 
 VARIANT_COLUMNS = [("pineapple-table-bowl", v) for v in ("apple", "strawberry", "basket", "cup")]
 
@@ -42,12 +41,10 @@ def columns(spec: str) -> list[tuple[str, str | None]]:
     return out
 
 
-def ensure_demos(root: Path, tasks: list[str], num: int) -> None:
+def record_missing(root: Path, tasks: list[str], num: int) -> None:
     for task in tasks:
-        have = len(load_summaries(root, task)) if (root / "meta" / "info.json").exists() else 0
-        if have < num:
-            print(f"recording {num - have} demos of {task} ...", flush=True)
-            record_demos(task, num - have, have, root)
+        if ensure_demos(task, num, 0, root) is not None:
+            print(f"recorded demos of {task}", flush=True)
 
 
 def main() -> None:
@@ -65,7 +62,7 @@ def main() -> None:
     args = ap.parse_args()
     demos = args.demos or args.out / "demos"
     cols = columns(args.columns)
-    ensure_demos(demos, sorted({t for t, _ in cols}), 10)
+    record_missing(demos, sorted({t for t, _ in cols}), 10)
     rows = [("tether", b, k) for b in args.backends.split(",") if b
             for k in (int(x) for x in args.num_demos.split(","))]
     rows += [(p, args.backends.split(",")[0] if p == "replay" else "none", 10)

@@ -318,7 +318,7 @@ def quickstart(
     try:
         from tether.dataset import EpisodeDataset
         from tether.evaluation import run_with_pictures
-        from tether.sim.demos import record_demos
+        from tether.sim.demos import ensure_demos, successful_demos
         from tether.sim.tasks import TASK_NAMES
         from tether.viz import contact_sheet, save_image
 
@@ -328,14 +328,9 @@ def quickstart(
         with _bar() as bar:
             tid = bar.add_task("recording demos", total=num * len(TASK_NAMES))
             for task in TASK_NAMES:
-                have = 0
-                if (demos / "meta" / "info.json").exists():
-                    have = sum(m["task"] == task and bool(m["success"])
-                               for m in EpisodeDataset.open(demos).episodes_meta())
-                bar.advance(tid, min(have, num))
-                if have < num:
-                    record_demos(task, num - have, seed + have, demos, config=_load(config),
-                                 progress=lambda _a, _s, ok: bar.advance(tid, int(ok)))
+                bar.advance(tid, min(successful_demos(demos, task), num))
+                ensure_demos(task, num, seed, demos, config=_load(config),
+                             progress=lambda _a, _s, ok: bar.advance(tid, int(ok)))
         ds = EpisodeDataset.open(demos)
         first = {}
         for m in ds.episodes_meta():

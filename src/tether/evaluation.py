@@ -19,7 +19,6 @@ from tether.baselines import pose_oracle_targets, pose_warp, waypoint_transforms
 from tether.correspondence.base import Matcher
 from tether.errors import TetherError
 from tether.policy import NoFeasibleDemoError, Plan, PolicyConfig, TetherPolicy, observe
-from tether.safety import SafetyLimits
 from tether.sim.config import SceneConfig, load_config
 from tether.sim.layout import sample_layout
 from tether.sim.rollout import execute
@@ -161,8 +160,7 @@ def evaluate_policy(
         raise TetherError(f"{demos}: no successful demos of task {task!r}")
     cfg = config or load_config()
     world = SimWorld(cfg, variant=variant)
-    limits = SafetyLimits(workspace_min=cfg.workspace_min, workspace_max=cfg.workspace_max)
-    pconf = PolicyConfig(limits=limits, control_hz=cfg.control_hz)
+    pconf = PolicyConfig.for_scene(cfg)
     needs_matcher = policy in ("tether", "replay")
     matcher = make_matcher(correspondence, world, **(matcher_kwargs or {})) if needs_matcher else None
     xview = make_matcher(cross_view, world) if cross_view and needs_matcher else None
@@ -236,9 +234,7 @@ def run_with_pictures(
     cfg = config or load_config()
     world = SimWorld(cfg, variant=variant)
     try:
-        limits = SafetyLimits(workspace_min=cfg.workspace_min, workspace_max=cfg.workspace_max)
-        policy = TetherPolicy(summaries, make_matcher(correspondence, world),
-                              PolicyConfig(limits=limits, control_hz=cfg.control_hz))
+        policy = TetherPolicy(summaries, make_matcher(correspondence, world), PolicyConfig.for_scene(cfg))
         world.reset(sample_layout(world, trial_rng(seed, 0), task))
         obs = observe(world)
         report: dict[str, Any] = {"task": task, "seed": seed, "correspondence": correspondence,

@@ -27,6 +27,7 @@ from tether.safety import (
     check_workspace,
     cross_view_distance,
 )
+from tether.sim.config import SceneConfig
 from tether.summary import DemoSummary
 from tether.warping import warp_trajectory
 
@@ -71,6 +72,12 @@ class PolicyConfig:
     min_confidence: float = 0.0  # matches below this make the demo infeasible
     retime: bool = True
     control_hz: float = 15.0
+
+    @classmethod
+    def for_scene(cls, scene: SceneConfig) -> PolicyConfig:
+        """Workspace bounds and control rate taken from a scene config."""
+        limits = SafetyLimits(workspace_min=scene.workspace_min, workspace_max=scene.workspace_max)
+        return cls(limits=limits, control_hz=scene.control_hz)
 
 
 class TetherPolicy:

@@ -35,10 +35,9 @@ from tether.play.sim_backends import SimEvaluator, role_locations
 from tether.play.symbolic import SymbolicPlanner
 from tether.play.targets import sample_target
 from tether.policy import NoFeasibleDemoError, PolicyConfig, TetherPolicy, observe
-from tether.safety import SafetyLimits
 from tether.sim import tasks as sim_tasks
 from tether.sim.config import SceneConfig, load_config
-from tether.sim.demos import open_or_create, record_demos
+from tether.sim.demos import ensure_demos, open_or_create, successful_demos
 from tether.sim.layout import sample_layout
 from tether.sim.rollout import execute
 from tether.sim.world import SimWorld
@@ -131,6 +130,12 @@ class PlayStats:
         }
 
 
+def update_bandit(bandit: UCBBandit, rec: dict[str, Any]) -> None:
+    """Reward the arm an executed, judged attempt warped from (1 for a success)."""
+    if rec.get("executed") and rec.get("verdict") is not None and rec.get("arm"):
+        bandit.update(rec["task"], rec["arm"], 1.0 if rec["verdict"] else 0.0)
+
+
 def read_log(path: Path) -> list[dict[str, Any]]:
     """Committed attempt records; a torn last line (a kill mid-write) is dropped and cut off."""
     if not path.exists():
@@ -177,7 +182,6 @@ class PlayLoop:
         scene = config.scene or load_config()
         self.world = SimWorld(scene)
         self.library = TaskLibrary.from_toml(config.library) if config.library else TaskLibrary.default()
-        self.limits = SafetyLimits(workspace_min=scene.workspace_min, workspace_max=scene.workspace_max)
         self.demo_root = self._ensure_demos()
         self.play_ds = open_or_create(self.out / "play", self.world)
         self.log_path = self.out / LOG_NAME
@@ -210,14 +214,10 @@ class PlayLoop:
             return root
         root = self.out / "demos"
         for i, task in enumerate(self.library.names):
-            have = 0
-            if (root / "meta" / "info.json").exists():
-                have = sum(m["task"] == task and bool(m["success"])
-                           for m in EpisodeDataset.open(root).episodes_meta())
-            if have < self.cfg.demos_per_task:
-                self.log(f"recording {self.cfg.demos_per_task - have} demos of {task}")
-                record_demos(task, self.cfg.demos_per_task - have, self.cfg.seed * 1000 + i * 100 + have,
-                             root, config=self.world.config)
+            if successful_demos(root, task) < self.cfg.demos_per_task:
+                self.log(f"recording demos of {task}")
+            ensure_demos(task, self.cfg.demos_per_task, self.cfg.seed * 1000 + i * 100, root,
+                         config=self.world.config)
         return root
 
     def _make_planner(self) -> Planner:
@@ -258,8 +258,7 @@ class PlayLoop:
             if not self.summaries.get(task):
                 raise TetherError(f"no demos for task {task!r}")
             self.policies[task] = TetherPolicy(
-                self.summaries[task], self._matcher_for(),
-                PolicyConfig(limits=self.limits, control_hz=self.world.config.control_hz))
+                self.summaries[task], self._matcher_for(), PolicyConfig.for_scene(self.world.config))
         return self.policies[task]
 
     def _add_play_demo(self, rec: dict[str, Any]) -> None:
@@ -285,8 +284,7 @@ class PlayLoop:
         """Fold one committed record into counts, bandit and library."""
         self.records.append(rec)
         self.stats.add(rec)
-        if rec.get("executed") and rec.get("verdict") is not None and rec.get("arm"):
-            self.bandit.update(rec["task"], rec["arm"], 1.0 if rec["verdict"] else 0.0)
+        update_bandit(self.bandit, rec)
         if rec.get("verdict"):
             self.success_counts[rec["task"]] += 1
             if self.cfg.add_successes:

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from tether.play.bandit import UCBBandit
-from tether.play.loop import LOG_NAME, PlayStats, read_log
+from tether.play.loop import LOG_NAME, PlayStats, read_log, update_bandit
 
 
 def confusion(records: list[dict[str, Any]]) -> dict[str, Any]:
@@ -96,8 +96,7 @@ def write_report(out: str | Path) -> dict[str, Any]:
     bandit = UCBBandit()
     for r in records:
         stats.add(r)
-        if r.get("executed") and r.get("verdict") is not None and r.get("arm"):
-            bandit.update(r["task"], r["arm"], 1.0 if r["verdict"] else 0.0)
+        update_bandit(bandit, r)
     rep_dir = out / "report"
     rep_dir.mkdir(parents=True, exist_ok=True)
     _cumulative_plot(records, rep_dir / "cumulative.png")

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -50,6 +51,26 @@ def open_or_create(root: str | Path, world: SimWorld) -> EpisodeDataset:
     cams = {c: (world.config.cameras[c].height, world.config.cameras[c].width)
             for c in world.camera_names}
     return EpisodeDataset.create(root, world.config.control_hz, cams)
+
+
+def successful_demos(root: str | Path, task: str) -> int:
+    """How many successful demos of ``task`` the dataset at ``root`` holds (0 if none exists)."""
+    root = Path(root)
+    if not (root / "meta" / "info.json").exists():
+        return 0
+    return sum(m["task"] == task and bool(m["success"]) for m in EpisodeDataset.open(root).episodes_meta())
+
+
+def ensure_demos(task: str, num: int, seed: int, root: str | Path, **kwargs: Any) -> RecordResult | None:
+    """Record the demos of ``task`` that ``root`` lacks to hold ``num`` successes.
+
+    The k-th missing demo is seeded ``seed + k`` after those present, so topping up a dataset
+    continues the sequence a single recording would have drawn. Keywords go to :func:`record_demos`.
+    """
+    have = successful_demos(root, task)
+    if have >= num:
+        return None
+    return record_demos(task, num - have, seed + have, root, **kwargs)
 
 
 def attempt_seed(seed: int, task: str, attempt: int) -> np.random.Generator:
