@@ -84,3 +84,23 @@ def test_fallen_object_needs_intervention(world):
                 settle=False)
     assert tasks.location(world, "pineapple") == "fallen"
     assert "fell off the table" in tasks.needs_intervention(world)
+
+
+def test_lying_fruit_needs_intervention(world):
+    world.reset({"pineapple": (TABLE_F, 0.0), "bowl": (TABLE_B, 0.0)})
+    assert not tasks.lying(world, "pineapple")
+    side = np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])  # a quarter turn about x
+    world.set_object_pose("pineapple", TABLE_F + np.array([0, 0, 0.03]), quat=side)
+    for _ in range(5):
+        world.step(world.hold_action())
+    assert tasks.location(world, "pineapple") == "table"
+    assert tasks.lying(world, "pineapple")
+    assert "lying on its side" in tasks.needs_intervention(world)
+
+
+def test_object_out_of_reach_needs_intervention(world):
+    far = np.array([0.05, -0.55, 0.0])  # on the table, beside the robot's base
+    world.reset({"pineapple": (TABLE_F, 0.0), "bowl": (far, 0.0)})
+    assert tasks.location(world, "bowl") == "table"
+    assert tasks.out_of_reach(world, "bowl") and not tasks.out_of_reach(world, "pineapple")
+    assert "bowl is out of reach" in tasks.needs_intervention(world)

@@ -93,6 +93,15 @@ class SceneConfig:
     cameras: dict[str, CameraConfig]
     source: str = field(default="<default>", compare=False)
 
+    def region(self, surface: str, role: str | None = None) -> Region:
+        """Where objects of ``role`` are placed on ``surface``: ``SURFACE_ROLE`` if given, else ``SURFACE``.
+
+        Separate zones for the fruit and the container on the table keep demonstrated drop-off
+        spots apart, as a person demonstrating would, so a warped place rarely lands on the other
+        object.
+        """
+        return self.regions.get(f"{surface}_{role}", self.regions[surface])
+
     @property
     def timestep(self) -> float:
         return 1.0 / (self.control_hz * self.physics_substeps)
@@ -290,6 +299,16 @@ def parse_config(data: dict[str, Any], source: str = "<dict>") -> SceneConfig:
     for rname in ("table", "shelf"):
         rp = f"placement.regions.{rname}"
         r = _table(_get(regs, rname, "placement.regions"), rp)
+        regions[rname] = Region(x=_range(_get(r, "x", rp), f"{rp}.x"), y=_range(_get(r, "y", rp), f"{rp}.y"))
+    for rname in regs:
+        if rname in ("table", "shelf"):
+            continue
+        surface, _, role = rname.partition("_")
+        rp = f"placement.regions.{rname}"
+        if surface not in ("table", "shelf") or role not in ROLES:
+            raise ConfigError(f"{rp}: unknown region; expected table, shelf or SURFACE_ROLE with a role "
+                              f"in {sorted(ROLES)}")
+        r = _table(regs[rname], rp)
         regions[rname] = Region(x=_range(_get(r, "x", rp), f"{rp}.x"), y=_range(_get(r, "y", rp), f"{rp}.y"))
 
     objs = _table(_get(data, "objects", "<root>"), "objects")

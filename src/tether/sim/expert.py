@@ -230,7 +230,7 @@ class ScriptedExpert:
         w = self.world
         others = [n for n in w.object_names if n != mover]
         occ = [(w.object_pose(n).position, footprint(w, n)) for n in others]
-        region = w.config.regions[surface]
+        region = w.config.region(surface, "fruit" if mover == w.fruit else "container")
         xy = sample_free_xy(self.rng, region, footprint(w, mover), occ, 0.03,
                             lane=surface == "shelf")
         z = 0.0 if surface == "table" else w.config.shelf.middle_z

@@ -103,7 +103,7 @@ def sample_layout(world: SimWorld, rng: np.random.Generator, task: str | None = 
     occupied: list[tuple[np.ndarray, float]] = []
     sep = cfg.min_separation
     surface_z = {"table": 0.0, "shelf": cfg.shelf.middle_z}
-    region = cfg.regions[cont_loc]
+    region = cfg.region(cont_loc, "container")
     shelf_target = task is not None and get_task(task).target == "shelf"
     if cont_loc == "shelf" and (fruit_loc == "shelf" or shelf_target):
         # both on the shelf: the container takes one end so the fruit's lane stays free
@@ -114,7 +114,7 @@ def sample_layout(world: SimWorld, rng: np.random.Generator, task: str | None = 
     level_pick = shelf_target and task is not None and get_task(task).role == "fruit"
     if level_pick and cont_loc == "table" and fruit_loc == "table":
         # the fruit will be picked level: the container must leave the hand a way in
-        fr = cfg.regions["table"]
+        fr = cfg.region("table", "fruit")
         for _ in range(200):
             fxy = sample_free_xy(rng, fr, footprint(world, fruit), [(np.r_[xy, 0.0],
                                  footprint(world, cont))], sep)
@@ -127,7 +127,7 @@ def sample_layout(world: SimWorld, rng: np.random.Generator, task: str | None = 
         off = rng.uniform(-0.008, 0.008, 2)
         out[fruit] = (np.r_[xy + off, BOTTOM_THICKNESS], yaw())
     else:
-        region = cfg.regions[fruit_loc]
+        region = cfg.region(fruit_loc, "fruit")
         if fruit_loc == "shelf" and shelf_target:
             lo, hi = region.y  # the container is coming: keep to one end
             region = Region(x=region.x, y=(lo, lo + 0.05) if rng.random() < 0.5 else (hi - 0.05, hi))

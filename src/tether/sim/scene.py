@@ -208,6 +208,9 @@ def object_body(obj: ObjectConfig, seed: int) -> tuple[str, str]:
                     f'size="{r * 0.12:.4g}" rgba="0.15 0.55 0.12 1"/>'
                 )
         com_z, inertia = body_h / 2, obj.mass * (3 * r * r + body_h * body_h) / 12
+        if obj.kind == "pineapple":
+            # a bean-bag base, as plush fruit toys have: it tips at 52 deg instead of 37
+            com_z = body_h * 0.3
     body = f"""
     <body name="{name}" pos="0 0 0">
       <freejoint name="{name}_joint"/>

@@ -19,6 +19,8 @@ from tether.sim.world import ObjectPose, SimWorld
 DISTURB_TOLERANCE = 0.05  # m an uninvolved object may be nudged
 UPRIGHT_COS = np.cos(np.deg2rad(25.0))
 FELL_Z = -0.05
+LYING_COS = np.cos(np.deg2rad(50.0))  # a tall fruit tilted further than this lies on its side
+REACH_MARGIN = 0.10  # m beyond the table placement region that tasks still reach
 
 
 @dataclass(frozen=True)
@@ -117,6 +119,29 @@ def fell_off(world: SimWorld, name: str) -> bool:
     return bool(z < FELL_Z or outside)
 
 
+def is_tall(world: SimWorld, name: str) -> bool:
+    """Objects taller than wide have a side to lie on (the pineapple); round fruit do not."""
+    cfg = world.config.objects[name]
+    return cfg.kind != "round_fruit" and cfg.height > 2.0 * cfg.radius
+
+
+def lying(world: SimWorld, name: str) -> bool:
+    """A tall object on its side: every demo grasps it standing, so no task picks it up."""
+    pose = world.object_pose(name)
+    return is_tall(world, name) and not world.is_grasped(name) and bool(pose.up[2] < LYING_COS)
+
+
+def out_of_reach(world: SimWorld, name: str) -> bool:
+    """On the table but well outside where tasks put things (behind the shelf, at the base)."""
+    pose = world.object_pose(name)
+    if not on_table(world, pose):
+        return False
+    r = world.config.regions["table"]
+    x, y = pose.position[:2]
+    return not (r.x[0] - REACH_MARGIN < x < r.x[1] + REACH_MARGIN
+                and r.y[0] - REACH_MARGIN < y < r.y[1] + REACH_MARGIN)
+
+
 def location(world: SimWorld, name: str) -> str:
     """``table``, ``shelf``, ``bowl`` (fruit in the container), ``gripper``, ``fallen`` or ``other``."""
     pose = world.object_pose(name)
@@ -160,7 +185,12 @@ def scene_state(world: SimWorld) -> SceneState:
 
 
 def needs_intervention(world: SimWorld) -> str | None:
-    """A cause when no task can fix the scene (object fell, container upside down), else None."""
+    """A cause when no task can fix the scene, else None.
+
+    Fallen objects, a container that is not upright, a fruit stuck between locations or lying on
+    its side, an object pushed out of reach: the demos cover none of these, so play would only
+    push things further; in sim a reset stands in for the person who would step in.
+    """
     for n in world.object_names:
         if fell_off(world, n):
             return f"{n} fell off the table"
@@ -168,6 +198,11 @@ def needs_intervention(world: SimWorld) -> str | None:
         return f"{world.container} is not upright"
     if location(world, world.fruit) == "other" and not world.is_grasped(world.fruit):
         return f"{world.fruit} is stuck outside every task location"
+    if lying(world, world.fruit) and location(world, world.fruit) in ("table", "shelf"):
+        return f"{world.fruit} is lying on its side"
+    for n in (world.fruit, world.container):
+        if out_of_reach(world, n):
+            return f"{n} is out of reach"
     return None
 
 
