@@ -131,3 +131,33 @@ def test_cross_view_check_rejects_inconsistent_matches():
     policy.cross_view_matcher = CrossViewMatcher(known, off=60.0)
     with pytest.raises(NoFeasibleDemoError, match="cross-view"):
         policy.plan(OBS)
+
+
+class CachingScripted(ScriptedMatcher):
+    """Records which views the policy marks persistent, and the cache it is given."""
+
+    def __init__(self, targets: dict[int, np.ndarray]) -> None:
+        super().__init__(targets)
+        self.cache = None
+        self.seen: list[tuple[bool, bool]] = []
+
+    def attach_cache(self, cache) -> None:
+        self.cache = cache
+
+    def match(self, source: View, pixels, target: View) -> MatchResult:
+        self.seen.append((source.persistent, target.persistent))
+        return super().match(source, pixels, target)
+
+
+def test_demo_views_are_persistent_and_the_matcher_gets_the_cache(tmp_path):
+    from tether.correspondence.feature_cache import FeatureCache
+
+    cache = FeatureCache(tmp_path)
+    matcher = CachingScripted({0: W0})
+    for d in (demos := [_demo(0, W0)]):
+        d.sim_state = {"episode": d.episode}
+    TetherPolicy(demos, matcher, feature_cache=cache).plan(OBS)
+    assert matcher.cache is cache
+    assert matcher.seen and all(s == (True, False) for s in matcher.seen)  # demo → live scene
+    # a matcher without features (the oracle) is left alone
+    TetherPolicy(demos, ScriptedMatcher({0: W0}), feature_cache=cache).plan(OBS)

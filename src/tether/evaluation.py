@@ -17,6 +17,7 @@ import numpy as np
 
 from tether.baselines import pose_oracle_targets, pose_warp, waypoint_transforms
 from tether.correspondence.base import Matcher
+from tether.correspondence.feature_cache import FeatureCache
 from tether.errors import TetherError
 from tether.policy import NoFeasibleDemoError, Plan, PolicyConfig, TetherPolicy, observe
 from tether.sim.config import SceneConfig, load_config
@@ -25,7 +26,7 @@ from tether.sim.rollout import execute
 from tether.sim.tasks import evaluate as evaluate_task
 from tether.sim.tasks import get_task
 from tether.sim.world import SimWorld
-from tether.summary import DemoSummary, load_summaries
+from tether.summary import DemoSummary, feature_cache_dir, load_summaries
 
 POLICIES = ("tether", "replay", "pose-oracle")
 # the best non-oracle backend in benchmarks/policy_table.py (see the README)
@@ -98,13 +99,15 @@ class PolicyRunner:
     """Turns an observation into a plan with one of the policies (tether or a baseline)."""
 
     def __init__(self, policy: str, demos: list[DemoSummary], world: SimWorld, matcher: Matcher | None,
-                 config: PolicyConfig, cross_view: Matcher | None = None) -> None:
+                 config: PolicyConfig, cross_view: Matcher | None = None, *,
+                 feature_cache: FeatureCache | None = None) -> None:
         if policy not in POLICIES:
             raise TetherError(f"unknown policy {policy!r}; choose one of {', '.join(POLICIES)}")
         self.policy = policy
         self.world = world
         self.demos = demos
-        self.tether = TetherPolicy(demos, matcher, config, cross_view) if matcher is not None else None
+        self.tether = (TetherPolicy(demos, matcher, config, cross_view, feature_cache=feature_cache)
+                       if matcher is not None else None)
         self.config = config
 
     def plan(self, candidates: list[int] | None = None) -> Plan:
@@ -164,7 +167,8 @@ def evaluate_policy(
     needs_matcher = policy in ("tether", "replay")
     matcher = make_matcher(correspondence, world, **(matcher_kwargs or {})) if needs_matcher else None
     xview = make_matcher(cross_view, world) if cross_view and needs_matcher else None
-    runner = PolicyRunner(policy, summaries, world, matcher, pconf, xview)
+    runner = PolicyRunner(policy, summaries, world, matcher, pconf, xview,
+                          feature_cache=FeatureCache(feature_cache_dir(demos)))
     ds_out = None
     if record_dir is not None:
         from tether.sim.demos import open_or_create
@@ -234,7 +238,8 @@ def run_with_pictures(
     cfg = config or load_config()
     world = SimWorld(cfg, variant=variant)
     try:
-        policy = TetherPolicy(summaries, make_matcher(correspondence, world), PolicyConfig.for_scene(cfg))
+        policy = TetherPolicy(summaries, make_matcher(correspondence, world), PolicyConfig.for_scene(cfg),
+                              feature_cache=FeatureCache(feature_cache_dir(demos)))
         world.reset(sample_layout(world, trial_rng(seed, 0), task))
         obs = observe(world)
         report: dict[str, Any] = {"task": task, "seed": seed, "correspondence": correspondence,

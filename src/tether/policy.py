@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tether.correspondence.base import Matcher, MatchResult, View
+from tether.correspondence.feature_cache import FeatureCache
 from tether.errors import TetherError
 from tether.geometry import triangulate_midpoint
 from tether.safety import (
@@ -89,7 +90,11 @@ class TetherPolicy:
         matcher: Matcher,
         config: PolicyConfig | None = None,
         cross_view_matcher: Matcher | None = None,
+        *,
+        feature_cache: FeatureCache | None = None,
     ) -> None:
+        """``feature_cache`` (e.g. the dataset's :func:`~tether.summary.feature_cache_dir`) is
+        attached to the matchers that support one, so demo features survive across runs."""
         if not demos:
             raise TetherError("the policy needs at least one demo summary")
         self.demos = list(demos)
@@ -97,9 +102,15 @@ class TetherPolicy:
         self.cross_view_matcher = cross_view_matcher
         self.config = config or PolicyConfig()
         self._demo_cross: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+        if feature_cache is not None:
+            for m in (matcher, cross_view_matcher):
+                attach = getattr(m, "attach_cache", None)  # the oracle has no features to keep
+                if attach is not None:
+                    attach(feature_cache)
 
     def _demo_view(self, d: DemoSummary, cam: str) -> View:
-        return View(d.images[cam], cam, d.calibration[cam], d.sim_state)
+        # demo images recur at every decision: worth keeping their features on disk
+        return View(d.images[cam], cam, d.calibration[cam], d.sim_state, persistent=True)
 
     def _match_all(self, pool: list[DemoSummary], obs: dict[str, View]) -> list[dict[str, MatchResult]]:
         """Every demo's keypoints matched into both views.

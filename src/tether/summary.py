@@ -3,7 +3,8 @@ each view, and the full action sequence.
 
 Summaries are computed once per demo and cached on disk beside the dataset; the cache key is the
 identity of the episode's files (path, size, modification time) and the waypoint extractor, so a
-re-recorded demo or a different extractor is recomputed.
+re-recorded demo or a different extractor is recomputed. Matchers' features of the demo images
+live beside them, in :func:`feature_cache_dir` (see :mod:`tether.correspondence.feature_cache`).
 """
 
 from __future__ import annotations
@@ -130,6 +131,12 @@ def summarize(
 
 
 # --- on-disk cache -------------------------------------------------------------------------------
+
+
+def feature_cache_dir(dataset: EpisodeDataset | str | Path) -> Path:
+    """Where matchers keep their features of this dataset's demo images."""
+    root = dataset.root if isinstance(dataset, EpisodeDataset) else Path(dataset)
+    return root / CACHE_DIR / "features"
 
 
 def _cache_key(ep: Episode, cameras: tuple[str, ...], extractor: str) -> str:

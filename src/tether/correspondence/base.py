@@ -25,6 +25,9 @@ class View:
     calibration: CameraCalibration | None = None
     # simulator-only context (object poses, variant), used by the oracle; None on a real robot
     sim_state: dict[str, Any] | None = field(default=None, compare=False)
+    # the image recurs across decisions (a demo's), so a matcher with a FeatureCache may keep its
+    # features on disk; the live scene changes every decision and is left False
+    persistent: bool = field(default=False, compare=False)
 
     def __post_init__(self) -> None:
         img = self.image

@@ -5,19 +5,27 @@ only where the two images differ is much cheaper and removes most far-off matche
 something that did not change (a shelf board) maps to itself. Inside the changed region each query
 is matched by an upright RootSIFT descriptor of a fixed patch: a coarse dense grid first, then a
 step-1 refinement with a parabola fit, then a back-match into the source as a consistency check.
+
+Coarse-grid descriptors are kept per image. A scene image's grid is filled lazily (only points a
+search needs); a persistent (demo) view's grid, when a :class:`FeatureCache` is attached, is
+described whole once and stored on disk as OpenCV's raw uint8 histograms, so later runs load it
+instead of describing it, and the RootSIFT derived from them is bit-identical to a fresh one.
 """
 
 from __future__ import annotations
 
 import hashlib
+import warnings
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from tether.correspondence.base import MatchResult, View, check_pixels, inside
+from tether.correspondence.feature_cache import CachedFeatures
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -27,6 +35,7 @@ BoolArray = NDArray[np.bool_]
 _SIFT_SPAN_PER_SIZE = 6.0
 # Half-diagonal reach of the sampled window, as a multiple of the keypoint size.
 _SIFT_REACH_PER_SIZE = 1.5 * np.sqrt(2.0) * 2.5
+SIFT_FEATURE_VERSION = 1  # bump when the stored grid's layout or meaning changes
 
 
 @dataclass(frozen=True)
@@ -126,8 +135,9 @@ class _Level:
         return (level_px + 0.5) / self.scale - 0.5
 
 
-def _root_sift(sift: cv2.SIFT, level: _Level, pts: IntArray) -> NDArray[np.float32]:
-    """RootSIFT descriptors (unit L2 norm) at integer pixels of a level; one compute call.
+def _raw_sift(sift: cv2.SIFT, level: _Level, pts: IntArray) -> NDArray[np.float32]:
+    """OpenCV's SIFT histograms at integer pixels of a level, planes side by side; one compute
+    call per plane. (OpenCV quantises them to integers in 0..255, so uint8 holds them exactly.)
 
     The image is cropped to the points' bounding box plus the descriptor reach, because OpenCV
     builds the Gaussian pyramid of the whole image it is given.
@@ -149,11 +159,24 @@ def _root_sift(sift: cv2.SIFT, level: _Level, pts: IntArray) -> NDArray[np.float
         out_kps, desc = sift.compute(crop, kps)
         if desc is None or len(out_kps) != len(kps):
             raise RuntimeError("OpenCV SIFT dropped keypoints; cannot align descriptors")
-        desc = desc.astype(np.float32)
-        desc /= desc.sum(axis=1, keepdims=True) + 1e-12
-        parts.append(np.sqrt(desc))
+        parts.append(desc.astype(np.float32))
+    return np.concatenate(parts, axis=1)
+
+
+def _root_from_raw(raw: NDArray[Any], n_planes: int) -> NDArray[np.float32]:
+    """RootSIFT (unit L2 norm) of raw histograms, whether fresh (float32) or stored (uint8)."""
+    n, dim = raw.shape
+    d = raw.astype(np.float32).reshape(n, n_planes, dim // n_planes)  # one copy, then in place
+    d /= d.sum(axis=2, keepdims=True) + 1e-12
+    np.sqrt(d, out=d)
     # each plane's RootSIFT has unit norm; the concatenation is rescaled to unit norm too
-    return np.concatenate(parts, axis=1) / np.float32(np.sqrt(len(parts)))
+    d /= np.float32(np.sqrt(n_planes))
+    return d.reshape(n, dim)
+
+
+def _root_sift(sift: cv2.SIFT, level: _Level, pts: IntArray) -> NDArray[np.float32]:
+    """RootSIFT descriptors (unit L2 norm) at integer pixels of a level."""
+    return _root_from_raw(_raw_sift(sift, level, pts), len(level.planes))
 
 
 def _parabola_offset(left: float, mid: float, right: float) -> float:
@@ -194,8 +217,13 @@ class _DenseGrid:
             self.done[need] = True
         return self.desc[idx].astype(np.float32)
 
+    def fill(self, desc: NDArray[np.float32]) -> None:
+        """Set every point's descriptor at once (a whole grid described or loaded)."""
+        self.desc[:] = desc
+        self.done[:] = True
 
-class ClassicalMatcher:
+
+class ClassicalMatcher(CachedFeatures):
     """Dense RootSIFT matcher restricted to the changed region; weight-free and CPU-only."""
 
     name = "sift"
@@ -220,23 +248,58 @@ class ClassicalMatcher:
         digest = hashlib.blake2b(np.ascontiguousarray(image).data, digest_size=16).digest()
         return digest + str(image.shape).encode()
 
-    def _grid(self, key: bytes, level: _Level) -> _DenseGrid:
+    def feature_description(self) -> dict[str, Any]:
+        # only what shapes the coarse grid and its descriptors: search settings can change freely
+        c = self.config
+        return {"backend": self.name, "version": SIFT_FEATURE_VERSION, "opencv": cv2.__version__,
+                "patch_px": c.patch_px, "reference_width": c.reference_width,
+                "coarse_scale": c.coarse_scale, "coarse_step": c.coarse_step, "color": c.color}
+
+    def _grid(self, key: bytes, level: _Level, persistent: bool = False) -> _DenseGrid:
+        """The image's coarse grid; a persistent view's is filled whole when a cache is attached."""
         grid = self._dense.get(key)
         if grid is None:
             grid = _DenseGrid(level, self.config.coarse_step)
+            if persistent and self.feature_cache is not None:
+                # the memory key already names the content, shape and colour mode: hash it short
+                self._fill_grid(grid, level, hashlib.blake2b(key, digest_size=16).hexdigest())
             self._dense[key] = grid
             while len(self._dense) > self.cache_size:
                 self._dense.popitem(last=False)
         self._dense.move_to_end(key)
         return grid
 
+    def _fill_grid(self, grid: _DenseGrid, level: _Level, disk_key: str) -> None:
+        """Load the whole grid from the feature cache, or describe it whole and store it.
+
+        On a 640x480 image describing the whole grid takes about 0.37 s and loading it about
+        30 ms, but one decision's lazy search describes only ~10% of a demo's grid: the disk
+        cache roughly breaks even on SIFT's first decision and costs the full describe once.
+        """
+        n_planes = len(level.planes)
+        stored = self._cache_get(disk_key)
+        if stored is not None:
+            raw = stored.get("raw")
+            if raw is not None and raw.dtype == np.uint8 and raw.shape == grid.desc.shape:
+                grid.fill(_root_from_raw(raw, n_planes))
+                return
+            self._cache_discard(disk_key)  # another layout under this key: describe afresh
+        raw = _raw_sift(self._sift, level, grid.lvl)
+        grid.fill(_root_from_raw(raw, n_planes))
+        raw_u8 = raw.astype(np.uint8)
+        if np.array_equal(raw_u8, raw):
+            self._cache_put(disk_key, {"raw": raw_u8})
+        else:  # an OpenCV whose histograms are not 8-bit would need another storage format
+            warnings.warn("SIFT descriptors are not 8-bit; the grid is not cached on disk",
+                          stacklevel=2)
+
     # --- one search direction ----------------------------------------------------------------
 
     def _lattice(self, key: bytes, level: _Level, full_shape: tuple[int, int], centers: FloatArray,
-                 radius: float, region: BoolArray | None
+                 radius: float, region: BoolArray | None, persistent: bool = False
                  ) -> tuple[IntArray, FloatArray, NDArray[np.float32]]:
         """Coarse grid points worth considering (level px, full-resolution px, descriptors)."""
-        grid = self._grid(key, level)
+        grid = self._grid(key, level, persistent)
         lvl, full = grid.lvl, grid.full
         fh, fw = full_shape
         fi = np.clip(np.round(full).astype(np.int64), 0, [fw - 1, fh - 1])
@@ -253,8 +316,8 @@ class ClassicalMatcher:
 
     def _find(self, key: bytes, coarse: _Level, fine: _Level, centers: FloatArray,
               q_coarse: NDArray[np.float32],
-              q_fine: NDArray[np.float32], region: BoolArray | None,
-              radius: float) -> tuple[IntArray, FloatArray, FloatArray, NDArray[np.float32]]:
+              q_fine: NDArray[np.float32], region: BoolArray | None, radius: float,
+              persistent: bool = False) -> tuple[IntArray, FloatArray, FloatArray, NDArray[np.float32]]:
         """Best match of each query descriptor near its centre.
 
         Returns integer pixels, sub-pixel offsets, similarity in [0, 1] and the fine descriptor
@@ -263,7 +326,7 @@ class ClassicalMatcher:
         cfg = self.config
         k = len(centers)
         shape = fine.shape
-        _, full, d_coarse = self._lattice(key, coarse, shape, centers, radius, region)
+        _, full, d_coarse = self._lattice(key, coarse, shape, centers, radius, region, persistent)
         sep = max(2.0, 0.5 * cfg.patch_px * shape[1] / cfg.reference_width)
         starts: list[list[IntArray]] = []
         for i in range(k):
@@ -337,13 +400,14 @@ class ClassicalMatcher:
         q_fine = _root_sift(self._sift, s_fine, qi)
         s_key = self.image_key(source.image) + cfg.color.encode()
         t_key = self.image_key(target.image) + cfg.color.encode()
-        t_px, t_sub, sim, t_desc = self._find(t_key, t_coarse, t_fine, q, q_coarse, q_fine, mask, radius)
+        t_px, t_sub, sim, t_desc = self._find(t_key, t_coarse, t_fine, q, q_coarse, q_fine, mask, radius,
+                                              target.persistent)
 
         # back-match: the target patch, searched for in the source, should land on the query
         tc = np.round(t_coarse.to_level(t_px.astype(np.float64))).astype(np.int64)
         b_coarse = _root_sift(self._sift, t_coarse, tc)
         b_px, _, _, _ = self._find(s_key, s_coarse, s_fine, t_px.astype(np.float64), b_coarse, t_desc,
-                                   mask, radius)
+                                   mask, radius, source.persistent)
         back_err = np.hypot(*(b_px - qi).T)
         factor = np.where(back_err <= cfg.back_tolerance_px, 1.0, cfg.back_penalty)
 

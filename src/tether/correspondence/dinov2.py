@@ -11,6 +11,7 @@ one shared with the XFeat backend.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -23,6 +24,17 @@ from tether.correspondence.xfeat import DenseConfig, DenseMapMatcher, Descriptor
 DEFAULT_MODEL = "facebook/dinov2-base"
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)
 _IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+def _model_identity(model_id: str, model: Any) -> dict[str, Any]:
+    """What identifies the weights: the hub revision, or a local folder's files (name, size,
+    modification time; hashing a few hundred MB of weights would slow every start-up)."""
+    folder = Path(model_id)
+    if folder.is_dir():
+        files = sorted((p.name, p.stat().st_size, p.stat().st_mtime_ns)
+                       for p in folder.iterdir() if p.is_file())
+        return {"folder": str(folder.resolve()), "files": files}
+    return {"name": model_id, "revision": getattr(model.config, "_commit_hash", None)}
 
 
 def _default_config() -> DenseConfig:
@@ -58,6 +70,12 @@ class DinoV2Matcher(DenseMapMatcher):
             mean, std = _IMAGENET_MEAN, _IMAGENET_STD
         self.mean = torch.tensor(mean, dtype=torch.float32).view(1, 3, 1, 1)
         self.std = torch.tensor(std, dtype=torch.float32).view(1, 3, 1, 1)
+        self._model_identity = _model_identity(self.model_id, self.model)
+
+    def feature_description(self) -> dict[str, Any]:
+        return {**super().feature_description(), "model": self._model_identity,
+                "resolution": self.resolution, "mean": self.mean.ravel().tolist(),
+                "std": self.std.ravel().tolist()}
 
     def grid_size(self, h: int, w: int) -> tuple[int, int]:
         """Patch grid (rows, cols) for an image: long side about ``resolution`` pixels."""

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from tether.correspondence.feature_cache import FeatureCache
 from tether.dataset import EpisodeDataset
 from tether.errors import TetherError
 from tether.play.bandit import UCBBandit
@@ -41,7 +42,7 @@ from tether.sim.demos import ensure_demos, open_or_create, successful_demos
 from tether.sim.layout import sample_layout
 from tether.sim.rollout import execute
 from tether.sim.world import SimWorld
-from tether.summary import DemoSummary, load_summaries, summarize
+from tether.summary import DemoSummary, feature_cache_dir, load_summaries, summarize
 
 LOG_NAME = "play_log.jsonl"
 PLAY_EPISODE_OFFSET = 1_000_000  # play episodes' ids in the policy, apart from the demos'
@@ -258,7 +259,8 @@ class PlayLoop:
             if not self.summaries.get(task):
                 raise TetherError(f"no demos for task {task!r}")
             self.policies[task] = TetherPolicy(
-                self.summaries[task], self._matcher_for(), PolicyConfig.for_scene(self.world.config))
+                self.summaries[task], self._matcher_for(), PolicyConfig.for_scene(self.world.config),
+                feature_cache=FeatureCache(feature_cache_dir(self.demo_root)))
         return self.policies[task]
 
     def _add_play_demo(self, rec: dict[str, Any]) -> None:
