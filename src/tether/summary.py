@@ -119,7 +119,7 @@ def summarize(
     return DemoSummary(
         episode=index,
         task=episode.task,
-        images={c: np.ascontiguousarray(images[c]) for c in cameras},
+        images={c: np.array(images[c], copy=True) for c in cameras},  # not a view into a video
         calibration={c: episode.calibration[c] for c in cameras},
         waypoint_idx=idx,
         waypoints=W,

@@ -270,9 +270,11 @@ class PlayLoop:
         pid = PLAY_EPISODE_OFFSET + int(idx)
         if any(d.episode == pid for d in self.summaries[task]):
             return
-        ep = self.play_ds.read(int(idx))
+        ep = self.play_ds.read(int(idx), load_frames=False)  # the whole video is not needed
+        cams = [c for c in ("left", "right") if c in self.play_ds.cameras]
+        first = {c: self.play_ds.read_frames(int(idx), c, [0])[0] for c in cams}
         try:
-            s = summarize(ep, pid)
+            s = summarize(ep, pid, first_frames=first)
         except TetherError:
             return  # e.g. a rollout whose gripper never toggled cannot be a source demo
         self.summaries[task].append(s)
