@@ -41,6 +41,8 @@ def test_changed_demo_changes_its_summary(demos):
     ep.actions[:, 1] += 0.01
     s1 = summarize(ep, 0)
     assert not np.allclose(s0.waypoints, s1.waypoints)
+    # a summary owns its first frames: holding it must not keep the episode's video alive
+    assert not np.shares_memory(s0.images["left"], ep.frames["left"])
 
 
 def test_oracle_rollout_succeeds_and_pictures_are_written(demos, tmp_path):
