@@ -104,3 +104,13 @@ def test_object_out_of_reach_needs_intervention(world):
     assert tasks.location(world, "bowl") == "table"
     assert tasks.out_of_reach(world, "bowl") and not tasks.out_of_reach(world, "pineapple")
     assert "bowl is out of reach" in tasks.needs_intervention(world)
+
+
+def test_fruit_lying_in_the_bowl_needs_intervention(world):
+    world.reset({"pineapple": (TABLE_F, 0.0), "bowl": (TABLE_B, 0.0)})
+    side = np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])
+    world.set_object_pose("pineapple", TABLE_B + np.array([0.0, 0.035, 0.04]), quat=side)
+    for _ in range(5):
+        world.step(world.hold_action())
+    assert tasks.location(world, "pineapple") == "bowl" and tasks.lying(world, "pineapple")
+    assert "lying on its side" in tasks.needs_intervention(world)

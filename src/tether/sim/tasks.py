@@ -198,7 +198,7 @@ def needs_intervention(world: SimWorld) -> str | None:
         return f"{world.container} is not upright"
     if location(world, world.fruit) == "other" and not world.is_grasped(world.fruit):
         return f"{world.fruit} is stuck outside every task location"
-    if lying(world, world.fruit) and location(world, world.fruit) in ("table", "shelf"):
+    if lying(world, world.fruit) and location(world, world.fruit) in ("table", "shelf", "bowl"):
         return f"{world.fruit} is lying on its side"
     for n in (world.fruit, world.container):
         if out_of_reach(world, n):
