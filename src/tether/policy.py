@@ -188,9 +188,17 @@ class TetherPolicy:
         clock["matching"] += time.perf_counter() - t0
         return [self._assess(d, observation, clock, m) for d, m in zip(pool, matches, strict=True)], clock
 
-    def plan(self, observation: dict[str, View], candidates: Sequence[int] | None = None) -> Plan:
-        """The warped plan from the best feasible demo; raises :class:`NoFeasibleDemoError`."""
-        diags, clock = self.assess(observation, candidates)
+    def plan(self, observation: dict[str, View], candidates: Sequence[int] | None = None,
+             diagnostics: Sequence[DemoDiagnostics] | None = None) -> Plan:
+        """The warped plan from the best feasible demo; raises :class:`NoFeasibleDemoError`.
+
+        ``diagnostics`` from an earlier :meth:`assess` of the same observation skip the matching.
+        """
+        if diagnostics is not None:
+            diags = list(diagnostics)
+            clock = {"matching": 0.0, "triangulation": 0.0, "warping": 0.0}
+        else:
+            diags, clock = self.assess(observation, candidates)
         feasible = [g for g in diags if g.feasible]
         if not feasible:
             reasons = "; ".join(f"demo {g.episode}: {g.reason}" for g in diags[:3])
@@ -207,7 +215,7 @@ class TetherPolicy:
             best.feasible, best.reason, best.score = False, reason, np.inf
             others = [g for g in feasible if g is not best]
             if others:  # fall back to the next best demo
-                return self.plan(observation, [g.episode for g in others])
+                return self.plan(observation, diagnostics=others)
             raise NoFeasibleDemoError(f"no safe plan ({reason})", diags)
         return Plan(res.actions, best.episode, res.waypoint_idx, best.targets, diags, clock)
 

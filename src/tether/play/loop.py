@@ -35,7 +35,7 @@ from tether.play.library import TaskLibrary
 from tether.play.sim_backends import SimEvaluator, role_locations
 from tether.play.symbolic import SymbolicPlanner
 from tether.play.targets import sample_target
-from tether.policy import NoFeasibleDemoError, PolicyConfig, TetherPolicy, observe
+from tether.policy import DemoDiagnostics, NoFeasibleDemoError, PolicyConfig, TetherPolicy, observe
 from tether.sim import tasks as sim_tasks
 from tether.sim.config import SceneConfig, load_config
 from tether.sim.demos import ensure_demos, open_or_create, successful_demos
@@ -387,17 +387,29 @@ class PlayLoop:
                 t0 = time.perf_counter()
                 obs = observe(w)
                 policy = self._policy(task)
-                # the bandit picks among the demos that fit this scene, so an infeasible pick never
-                # wastes an attempt and a failing favourite cannot trap play in one scene
-                diags, _ = policy.assess(obs)
-                ok = {g.episode for g in diags if g.feasible}
-                feasible = [a for a in arms if self.arms[task][a] in ok]
+                # the bandit's top k among the demos that fit this scene, so an infeasible pick
+                # never wastes an attempt and a failing favourite cannot trap play in one scene;
+                # demos are matched k at a time down the UCB ranking, so a library that grows
+                # with play's successes does not slow every decision
+                ranked = self.bandit.select(task, arms, len(arms), rng)
+                seen: dict[str, DemoDiagnostics] = {}
+                feasible = []
+                for i in range(0, len(ranked), self.cfg.top_k):
+                    chunk = ranked[i : i + self.cfg.top_k]
+                    diags, _ = policy.assess(obs, [self.arms[task][a] for a in chunk])
+                    by_episode = {g.episode: g for g in diags}
+                    for a in chunk:
+                        seen[a] = by_episode[self.arms[task][a]]
+                        if seen[a].feasible:
+                            feasible.append(a)
+                    if len(feasible) >= self.cfg.top_k:
+                        break
                 if not feasible:
-                    why = "; ".join(f"demo {g.episode}: {g.reason}" for g in diags[:3])
-                    raise NoFeasibleDemoError(f"no feasible demo ({why})", diags)
-                candidates = self.bandit.select(task, feasible, self.cfg.top_k, rng)
+                    why = "; ".join(f"demo {g.episode}: {g.reason}" for g in list(seen.values())[:3])
+                    raise NoFeasibleDemoError(f"no feasible demo ({why})", list(seen.values()))
+                candidates = feasible[: self.cfg.top_k]
                 rec["candidates"] = candidates
-                plan = policy.plan(obs, [self.arms[task][a] for a in candidates])
+                plan = policy.plan(obs, diagnostics=[seen[a] for a in candidates])
                 rec["decision_s"] = time.perf_counter() - t0
             except NoFeasibleDemoError as exc:
                 rec["infeasible"] = True
