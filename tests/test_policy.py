@@ -81,6 +81,19 @@ def test_candidate_subset_restricts_selection():
     assert plan.source == 0 and len(plan.diagnostics) == 1
 
 
+def test_plan_from_earlier_diagnostics_matches_nothing_again():
+    demos = [_demo(0, W0), _demo(1, W0 + [0.05, 0, 0])]
+    scene = W0 + [0.05, 0, 0]
+    matcher = ScriptedMatcher({0: scene, 1: scene})
+    policy = _policy(demos, matcher)
+    diags, _ = policy.assess(OBS)
+    calls = []
+    matcher.match = lambda *a: calls.append(a)  # any further matching would be recorded
+    plan = policy.plan(OBS, diagnostics=diags)
+    assert plan.source == 1 and not calls
+    assert np.allclose(plan.targets, scene, atol=1e-6)
+
+
 def test_all_infeasible_raises_with_reasons():
     demos = [_demo(0, W0), _demo(1, W0)]
     matcher = ScriptedMatcher({0: W0, 1: W0}, corrupt_right={0, 1})
