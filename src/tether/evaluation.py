@@ -163,7 +163,7 @@ def evaluate_policy(
         raise TetherError(f"{demos}: no successful demos of task {task!r}")
     cfg = config or load_config()
     world = SimWorld(cfg, variant=variant)
-    pconf = PolicyConfig.for_scene(cfg)
+    pconf = PolicyConfig.for_scene(cfg, task)
     needs_matcher = policy in ("tether", "replay")
     matcher = make_matcher(correspondence, world, **(matcher_kwargs or {})) if needs_matcher else None
     xview = make_matcher(cross_view, world) if cross_view and needs_matcher else None
@@ -238,7 +238,8 @@ def run_with_pictures(
     cfg = config or load_config()
     world = SimWorld(cfg, variant=variant)
     try:
-        policy = TetherPolicy(summaries, make_matcher(correspondence, world), PolicyConfig.for_scene(cfg),
+        policy = TetherPolicy(summaries, make_matcher(correspondence, world),
+                              PolicyConfig.for_scene(cfg, task),
                               feature_cache=FeatureCache(feature_cache_dir(demos)))
         world.reset(sample_layout(world, trial_rng(seed, 0), task))
         obs = observe(world)

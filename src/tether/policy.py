@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from tether.correspondence.base import Matcher, MatchResult, View
 from tether.correspondence.feature_cache import FeatureCache
+from tether.dropoff import DropoffConfig, check_dropoffs, release_waypoints
 from tether.errors import TetherError
 from tether.geometry import triangulate_midpoint
 from tether.safety import (
@@ -73,12 +74,15 @@ class PolicyConfig:
     min_confidence: float = 0.0  # matches below this make the demo infeasible
     retime: bool = True
     control_hz: float = 15.0
+    dropoff: DropoffConfig = field(default_factory=DropoffConfig)
 
     @classmethod
-    def for_scene(cls, scene: SceneConfig) -> PolicyConfig:
-        """Workspace bounds and control rate taken from a scene config."""
+    def for_scene(cls, scene: SceneConfig, task: str | None = None) -> PolicyConfig:
+        """Workspace bounds and control rate taken from a scene config; with ``task``, the
+        drop-off check is on when the task puts its object on a fixed surface (table, shelf)."""
         limits = SafetyLimits(workspace_min=scene.workspace_min, workspace_max=scene.workspace_max)
-        return cls(limits=limits, control_hz=scene.control_hz)
+        dropoff = DropoffConfig(enabled=task is not None and task_places_on_surface(task))
+        return cls(limits=limits, control_hz=scene.control_hz, dropoff=dropoff)
 
 
 class TetherPolicy:
@@ -148,6 +152,11 @@ class TetherPolicy:
                 reason = f"low-confidence match in the {low[0]} view"
         if reason is None:
             reason = check_workspace(targets, cfg.limits, "target waypoint")
+        if reason is None and cfg.dropoff.enabled and d.final_images is not None:
+            reason = check_dropoffs(
+                d.waypoints, release_waypoints(d.actions, d.waypoint_idx),
+                d.images, d.final_images, {c: obs[c].image for c in (a, b)},
+                {c: d.calibration[c] for c in (a, b)}, cfg.dropoff)
         if reason is None and self.cross_view_matcher is not None:
             reason = self._cross_view(d, obs, matches, targets, clock)
         score = float(np.linalg.norm(d.waypoints - targets, axis=1).sum()) if reason is None else np.inf
@@ -218,6 +227,14 @@ class TetherPolicy:
                 return self.plan(observation, diagnostics=others)
             raise NoFeasibleDemoError(f"no safe plan ({reason})", diags)
         return Plan(res.actions, best.episode, res.waypoint_idx, best.targets, diags, clock)
+
+
+def task_places_on_surface(task: str) -> bool:
+    """Whether a known task ends by setting its object on a fixed surface, not into a container."""
+    from tether.sim.tasks import TASKS
+
+    t = TASKS.get(task)
+    return t is not None and t.target in ("table", "shelf")
 
 
 def observe(world: object, cameras: Sequence[str] = ("left", "right")) -> dict[str, View]:

@@ -25,7 +25,7 @@ from tether.episode import Episode
 from tether.errors import CalibrationError, EpisodeError
 from tether.geometry import CameraCalibration, project
 
-SUMMARY_VERSION = 1
+SUMMARY_VERSION = 2  # 2: final frames kept (drop-off check)
 CACHE_DIR = ".tether-cache"
 
 # --- waypoint extractors -------------------------------------------------------------------------
@@ -75,6 +75,7 @@ class DemoSummary:
     actions: NDArray[np.float64]  # (N, 8)
     extractor: str = "toggles"
     sim_state: dict[str, Any] | None = field(default=None)  # initial object poses, in sim
+    final_images: dict[str, NDArray[np.uint8]] | None = None  # last frame per static camera
 
     @property
     def cameras(self) -> list[str]:
@@ -87,13 +88,17 @@ def summarize(
     cameras: tuple[str, ...] = ("left", "right"),
     extractor: str = "toggles",
     first_frames: dict[str, NDArray[np.uint8]] | None = None,
+    last_frames: dict[str, NDArray[np.uint8]] | None = None,
 ) -> DemoSummary:
     """Summarise an episode: waypoints from the extractor, keypoints by projection.
 
-    ``first_frames`` supplies the initial images when the episode was read without frames.
+    ``first_frames`` / ``last_frames`` supply the initial and final images when the episode was
+    read without frames (the final ones show where the demo left things; optional).
     """
     images = first_frames or {c: episode.frames[c][0] for c in cameras if c in episode.frames
                               and len(episode.frames[c])}
+    finals = last_frames if last_frames is not None else {
+        c: episode.frames[c][-1] for c in cameras if c in episode.frames and len(episode.frames[c])}
     for cam in cameras:
         if cam not in images:
             raise EpisodeError(f"episode {index}: no frames from camera {cam!r}")
@@ -127,6 +132,8 @@ def summarize(
         actions=episode.actions.copy(),
         extractor=extractor,
         sim_state=sim_state,
+        final_images={c: np.array(finals[c], copy=True) for c in cameras}
+        if all(c in finals for c in cameras) else None,
     )
 
 
@@ -158,6 +165,8 @@ def _save(path: Path, s: DemoSummary) -> None:
     for c in s.cameras:
         arrays[f"image_{c}"] = s.images[c]
         arrays[f"keypoints_{c}"] = s.keypoints[c]
+        if s.final_images is not None:
+            arrays[f"final_{c}"] = s.final_images[c]
     meta = {
         "episode": s.episode,
         "task": s.task,
@@ -189,6 +198,8 @@ def _load(path: Path) -> DemoSummary | None:
                 actions=z["actions"],
                 extractor=meta["extractor"],
                 sim_state=meta["sim_state"],
+                final_images={c: z[f"final_{c}"] for c in cams}
+                if all(f"final_{c}" in z for c in cams) else None,
             )
     except (OSError, ValueError, KeyError, json.JSONDecodeError, CalibrationError):
         return None  # unreadable cache entry: recompute
@@ -219,8 +230,9 @@ def load_summaries(
         path = ds.root / CACHE_DIR / "summaries" / f"ep{i:06d}-{key}.npz"
         s = _load(path) if cache and path.exists() else None
         if s is None:
-            first = {c: ds.read_frames(i, c, [0])[0] for c in cameras if c in ds.cameras}
-            s = summarize(ep, i, cameras, extractor, first_frames=first)
+            ends = {c: ds.read_frames(i, c, [0, -1]) for c in cameras if c in ds.cameras}
+            s = summarize(ep, i, cameras, extractor, first_frames={c: f[0] for c, f in ends.items()},
+                          last_frames={c: f[1] for c, f in ends.items()})
             if cache:
                 _save(path, s)
         out.append(s)

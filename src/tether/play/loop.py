@@ -259,7 +259,7 @@ class PlayLoop:
             if not self.summaries.get(task):
                 raise TetherError(f"no demos for task {task!r}")
             self.policies[task] = TetherPolicy(
-                self.summaries[task], self._matcher_for(), PolicyConfig.for_scene(self.world.config),
+                self.summaries[task], self._matcher_for(), PolicyConfig.for_scene(self.world.config, task),
                 feature_cache=FeatureCache(feature_cache_dir(self.demo_root)))
         return self.policies[task]
 
@@ -272,9 +272,10 @@ class PlayLoop:
             return
         ep = self.play_ds.read(int(idx), load_frames=False)  # the whole video is not needed
         cams = [c for c in ("left", "right") if c in self.play_ds.cameras]
-        first = {c: self.play_ds.read_frames(int(idx), c, [0])[0] for c in cams}
+        ends = {c: self.play_ds.read_frames(int(idx), c, [0, -1]) for c in cams}
         try:
-            s = summarize(ep, pid, first_frames=first)
+            s = summarize(ep, pid, first_frames={c: f[0] for c, f in ends.items()},
+                          last_frames={c: f[1] for c, f in ends.items()})
         except TetherError:
             return  # e.g. a rollout whose gripper never toggled cannot be a source demo
         self.summaries[task].append(s)

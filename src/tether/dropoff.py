@@ -1,0 +1,93 @@
+"""Is the demo's drop-off spot still free? A vision-only check on static placements.
+
+Warping keeps a placement on a fixed surface (table, shelf) where the demo put it: the keypoint of
+that waypoint lies on background, which does not move. If another object now stands
+there, the warped plan sets the carried object down on top of it. The demo itself shows where
+the object ends up: where its last frame differs from its first, near the release waypoint.
+If those pixels now differ from the demo's first frame in *every* view, something new occupies
+the spot, and the demo is rejected (the policy falls back to the next one).
+
+Needs the demo's first and last frames of each static camera; nothing from the simulator.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from tether.geometry import CameraCalibration, project
+
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class DropoffConfig:
+    # on for tasks that put the object on a fixed surface (see PolicyConfig.for_scene); a
+    # drop-off into a container moves with it, and there the demo's pixels say nothing
+    enabled: bool = False
+    window_m: float = 0.15  # radius around the release waypoint where the placed object shows
+    occupied_fraction: float = 0.15  # share of the placed object's pixels changed since, in every view
+    min_pixels: int = 50  # fewer placed-object pixels than this in a view: that view abstains
+    threshold: int = 12  # max abs channel difference (0-255) that counts as a change
+
+
+def release_waypoints(actions: NDArray[np.float64], waypoint_idx: NDArray[np.int64]) -> list[int]:
+    """Positions in ``waypoint_idx`` where the gripper opens (closed before, open from there)."""
+    g = actions[:, 7]
+    return [t for t, i in enumerate(waypoint_idx) if 0 < i < len(g) and g[i - 1] >= 0.5 > g[i]]
+
+
+def changed(a: NDArray[np.uint8], b: NDArray[np.uint8], threshold: int) -> BoolArray:
+    """Pixels that differ between two images of one camera, without isolated specks."""
+    if a.shape != b.shape:
+        raise ValueError(f"images of one camera differ in size: {a.shape} vs {b.shape}")
+    d = cv2.absdiff(a, b)
+    diff = cv2.max(cv2.max(d[..., 0], d[..., 1]), d[..., 2])
+    mask = (diff > threshold).astype(np.uint8)
+    return cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)).astype(bool)
+
+
+def disc(shape: tuple[int, int], center: NDArray[np.float64], radius: float) -> BoolArray:
+    h, w = shape
+    v, u = np.ogrid[:h, :w]
+    return (u - center[0]) ** 2 + (v - center[1]) ** 2 <= radius**2
+
+
+def occupancy(first: NDArray[np.uint8], last: NDArray[np.uint8], now: NDArray[np.uint8],
+              center_px: NDArray[np.float64], radius_px: float, cfg: DropoffConfig) -> float | None:
+    """Share of the placed object's pixels (demo last vs first frame, near ``center_px``) that
+    differ now from the demo's first frame; None when the demo shows too little there."""
+    region = changed(first, last, cfg.threshold) & disc(first.shape[:2], center_px, radius_px)
+    if region.sum() < cfg.min_pixels:
+        return None
+    return float(changed(first, now, cfg.threshold)[region].mean())
+
+
+def check_dropoffs(
+    waypoints: NDArray[np.float64],
+    release: list[int],
+    first: Mapping[str, NDArray[np.uint8]],
+    last: Mapping[str, NDArray[np.uint8]],
+    now: Mapping[str, NDArray[np.uint8]],
+    calibration: Mapping[str, CameraCalibration],
+    cfg: DropoffConfig,
+) -> str | None:
+    """A reason when a static drop-off is occupied in every view that can tell, else None."""
+    for t in release:
+        shares: dict[str, float] = {}
+        for cam, calib in calibration.items():
+            uv, depth = project(calib, waypoints[t][None])
+            if depth[0] <= 0:
+                continue
+            radius = float(calib.K[0, 0]) * cfg.window_m / float(depth[0])
+            share = occupancy(first[cam], last[cam], now[cam], uv[0], radius, cfg)
+            if share is not None:
+                shares[cam] = share
+        if shares and min(shares.values()) > cfg.occupied_fraction:
+            seen = ", ".join(f"{c} {s:.0%}" for c, s in shares.items())
+            return f"drop-off at waypoint {t} is occupied (changed since the demo: {seen})"
+    return None
