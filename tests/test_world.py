@@ -99,3 +99,18 @@ def test_distractors_are_placed_on_the_table():
         state = tasks.scene_state(w)
         assert all(state.locations[n] == "table" for n in w.distractor_names)
         assert tasks.precondition(w, "pineapple-table-bowl")
+
+
+def test_reset_robot_then_hold_keeps_the_arm_at_home(world):
+    """Play resets only the robot between attempts; holding afterwards must not drift back."""
+    from tether.sim import robot
+
+    p, q = world.tcp_pose()
+    for _ in range(10):
+        world.step(np.r_[p + np.array([0.1, -0.15, -0.1]), q, 0.0])
+    world.reset_robot()
+    home_tcp, _ = world.tcp_pose()
+    for _ in range(5):
+        world.step(world.hold_action())
+    assert np.abs(world.joint_positions() - robot.HOME_QPOS).max() < 0.05
+    assert np.linalg.norm(world.tcp_pose()[0] - home_tcp) < 0.01

@@ -62,6 +62,7 @@ class PlayConfig:
     top_k: int = 3
     temperature: float = 10.0
     add_successes: bool = True
+    save_infeasible_views: bool = True  # PNGs of the scene when no demo fits, under out/infeasible/
     library: Path | None = None
     scene: SceneConfig | None = None
     planner_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -328,6 +329,19 @@ class PlayLoop:
 
     # --- one attempt -------------------------------------------------------------------------
 
+    def _save_views(self, index: int, images: dict[str, np.ndarray]) -> list[str]:
+        """The scene an infeasible attempt saw (no rollout records it otherwise)."""
+        import cv2
+
+        folder = self.out / "infeasible"
+        folder.mkdir(parents=True, exist_ok=True)
+        names = []
+        for cam, img in images.items():
+            name = f"{index:06d}-{cam}.png"
+            cv2.imwrite(str(folder / name), np.ascontiguousarray(img[..., ::-1]))
+            names.append(f"infeasible/{name}")
+        return names
+
     def _settle(self) -> None:
         self.world.reset_robot()
         for _ in range(int(0.3 * self.world.config.control_hz)):
@@ -415,6 +429,8 @@ class PlayLoop:
             except NoFeasibleDemoError as exc:
                 rec["infeasible"] = True
                 rec["reason"] = str(exc)[:500]
+                if self.cfg.save_infeasible_views:
+                    rec["views"] = self._save_views(index, before)
             else:
                 arm = next(a for a in candidates if self.arms[task][a] == plan.source)
                 rec["arm"] = arm

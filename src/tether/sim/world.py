@@ -115,6 +115,9 @@ class SimWorld:
         self.gripper_closed = False
         self.ik.reset(q)
         self.last_action = None
+        # positions of sites (the TCP) follow qpos only after forward kinematics: without this,
+        # the next hold_action() would steer the arm back to where it was before the reset
+        mujoco.mj_forward(self.model, self.data)
 
     def set_object_pose(self, name: str, position, yaw: float = 0.0, quat=None) -> None:
         if name not in self._obj_qadr:
