@@ -137,6 +137,21 @@ def summarize(
     )
 
 
+def summarize_stored(
+    ds: EpisodeDataset,
+    i: int,
+    episode: Episode,
+    index: int,
+    cameras: tuple[str, ...] = ("left", "right"),
+    extractor: str = "toggles",
+) -> DemoSummary:
+    """Summarise episode ``i`` of a dataset (read without frames) decoding only its first and
+    last frames, not the whole video."""
+    ends = {c: ds.read_frames(i, c, [0, -1]) for c in cameras if c in ds.cameras}
+    return summarize(episode, index, cameras, extractor, first_frames={c: f[0] for c, f in ends.items()},
+                     last_frames={c: f[1] for c, f in ends.items()})
+
+
 # --- on-disk cache -------------------------------------------------------------------------------
 
 
@@ -230,9 +245,7 @@ def load_summaries(
         path = ds.root / CACHE_DIR / "summaries" / f"ep{i:06d}-{key}.npz"
         s = _load(path) if cache and path.exists() else None
         if s is None:
-            ends = {c: ds.read_frames(i, c, [0, -1]) for c in cameras if c in ds.cameras}
-            s = summarize(ep, i, cameras, extractor, first_frames={c: f[0] for c, f in ends.items()},
-                          last_frames={c: f[1] for c, f in ends.items()})
+            s = summarize_stored(ds, i, ep, i, cameras, extractor)
             if cache:
                 _save(path, s)
         out.append(s)

@@ -42,7 +42,7 @@ from tether.sim.demos import ensure_demos, open_or_create, successful_demos
 from tether.sim.layout import sample_layout
 from tether.sim.rollout import execute
 from tether.sim.world import SimWorld
-from tether.summary import DemoSummary, feature_cache_dir, load_summaries, summarize
+from tether.summary import DemoSummary, feature_cache_dir, load_summaries, summarize_stored
 
 LOG_NAME = "play_log.jsonl"
 PLAY_EPISODE_OFFSET = 1_000_000  # play episodes' ids in the policy, apart from the demos'
@@ -272,11 +272,8 @@ class PlayLoop:
         if any(d.episode == pid for d in self.summaries[task]):
             return
         ep = self.play_ds.read(int(idx), load_frames=False)  # the whole video is not needed
-        cams = [c for c in ("left", "right") if c in self.play_ds.cameras]
-        ends = {c: self.play_ds.read_frames(int(idx), c, [0, -1]) for c in cams}
         try:
-            s = summarize(ep, pid, first_frames={c: f[0] for c, f in ends.items()},
-                          last_frames={c: f[1] for c, f in ends.items()})
+            s = summarize_stored(self.play_ds, int(idx), ep, pid)
         except TetherError:
             return  # e.g. a rollout whose gripper never toggled cannot be a source demo
         self.summaries[task].append(s)
