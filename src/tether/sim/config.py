@@ -296,19 +296,14 @@ def parse_config(data: dict[str, Any], source: str = "<dict>") -> SceneConfig:
     pl = _table(_get(data, "placement", "<root>"), "placement")
     regs = _table(_get(pl, "regions", "placement"), "placement.regions")
     regions: dict[str, Region] = {}
-    for rname in ("table", "shelf"):
+    # the two surfaces are required; SURFACE_ROLE zones are optional
+    for rname in ("table", "shelf", *(n for n in regs if n not in ("table", "shelf"))):
         rp = f"placement.regions.{rname}"
-        r = _table(_get(regs, rname, "placement.regions"), rp)
-        regions[rname] = Region(x=_range(_get(r, "x", rp), f"{rp}.x"), y=_range(_get(r, "y", rp), f"{rp}.y"))
-    for rname in regs:
-        if rname in ("table", "shelf"):
-            continue
         surface, _, role = rname.partition("_")
-        rp = f"placement.regions.{rname}"
-        if surface not in ("table", "shelf") or role not in ROLES:
+        if surface not in ("table", "shelf") or (role and role not in ROLES):
             raise ConfigError(f"{rp}: unknown region; expected table, shelf or SURFACE_ROLE with a role "
                               f"in {sorted(ROLES)}")
-        r = _table(regs[rname], rp)
+        r = _table(_get(regs, rname, "placement.regions"), rp)
         regions[rname] = Region(x=_range(_get(r, "x", rp), f"{rp}.x"), y=_range(_get(r, "y", rp), f"{rp}.y"))
 
     objs = _table(_get(data, "objects", "<root>"), "objects")
