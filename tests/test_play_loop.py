@@ -12,7 +12,7 @@ import pytest
 
 from tether.dataset import EpisodeDataset
 from tether.play.interfaces import PlannerError
-from tether.play.loop import LOG_NAME, PlayConfig, PlayLoop, read_log
+from tether.play.loop import LOG_NAME, PLAY_EPISODE_OFFSET, PlayConfig, PlayLoop, read_log
 from tether.sim.demos import record_demos
 
 LIB = """
@@ -179,4 +179,23 @@ def test_no_progress_is_an_intervention_only_when_nothing_changes(setup, tmp_pat
     loop.records[0]["scene_after"] = scene
     loop.records[3]["truth"] = True
     assert not loop._no_progress({"attempt": 7})
+    loop.close()
+
+
+def test_a_success_that_needed_an_intervention_does_not_join_the_library(setup, tmp_path):
+    demos, lib = setup
+    loop = PlayLoop(_config(tmp_path, demos, lib, 3))
+    loop.run()
+    wins = [r for r in loop.records if r.get("verdict") and r.get("episode") is not None]
+    assert wins, "the oracle policy should succeed at least once in 3 attempts"
+    rec = wins[0]
+    task, arm = rec["task"], f"play:{rec['episode']}"
+    assert arm in loop.arms[task]  # an ordinary success joined
+    # forget it, then fold the same attempt back in as one after which the scene was reset
+    del loop.arms[task][arm]
+    loop.summaries[task] = [d for d in loop.summaries[task] if d.episode < PLAY_EPISODE_OFFSET]
+    loop._apply({**rec, "intervention": "pineapple is lying on its side"})
+    assert arm not in loop.arms[task]
+    loop._apply(rec)
+    assert arm in loop.arms[task]
     loop.close()

@@ -290,7 +290,9 @@ class PlayLoop:
         update_bandit(self.bandit, rec)
         if rec.get("verdict"):
             self.success_counts[rec["task"]] += 1
-            if self.cfg.add_successes:
+            # a success that left the scene needing a person (a fruit put in the bowl that then
+            # fell over) is not one to copy: as a source demo it would teach the same end
+            if self.cfg.add_successes and not rec.get("intervention"):
                 self._add_play_demo(rec)
 
     def _resume(self) -> None:
