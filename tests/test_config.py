@@ -59,3 +59,15 @@ def test_missing_and_invalid_files(tmp_path):
 def test_unknown_variant():
     with pytest.raises(ConfigError, match=r"variants\.banana"):
         load_config().with_variant("banana")
+
+
+def test_fingerprint_names_the_world_not_the_roles():
+    cfg = load_config()
+    assert cfg.fingerprint() == load_config().fingerprint()
+    assert cfg.with_variant("cup").fingerprint() == cfg.fingerprint()  # variants share the world
+    d = _default()
+    d["objects"]["bowl"]["bottom_radius"] = 0.05
+    assert parse_config(d).fingerprint() != cfg.fingerprint()
+    d = _default()
+    d["cameras"]["left"]["fovy"] = 55.0
+    assert parse_config(d).fingerprint() != cfg.fingerprint()

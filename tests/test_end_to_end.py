@@ -58,3 +58,25 @@ def test_oracle_rollout_succeeds_and_pictures_are_written(demos, tmp_path):
 def test_replay_is_not_warped(demos):
     res = evaluate_policy(TASK, demos, trials=2, seed=0, policy="replay", correspondence="oracle")
     assert res.trials == 2 and all(r.source in (0, 1, 2) for r in res.results)
+
+
+def test_demos_from_another_world_are_caught(demos):
+    import dataclasses
+
+    from tether.errors import DatasetError
+    from tether.sim.config import load_config
+    from tether.sim.demos import ensure_demos, scene_mismatch
+
+    cfg = load_config()
+    assert EpisodeDataset.open(demos).episodes_meta()[0]["metadata"]["scene"] == cfg.fingerprint()
+    assert scene_mismatch(demos, cfg) is None
+    objs = dict(cfg.objects)
+    objs["bowl"] = dataclasses.replace(objs["bowl"], bottom_radius=0.05)
+    other = dataclasses.replace(cfg, objects=objs)
+    assert "another world" in (scene_mismatch(demos, other) or "")
+    n = len(EpisodeDataset.open(demos))
+    with pytest.raises(DatasetError, match="another world"):
+        ensure_demos(TASK, 5, 0, demos, config=other)  # topping up would mix two worlds
+    assert len(EpisodeDataset.open(demos)) == n
+    with pytest.warns(UserWarning, match="another world"):
+        evaluate_policy(TASK, demos, trials=1, policy="replay", correspondence="oracle", config=other)

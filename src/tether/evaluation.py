@@ -8,6 +8,7 @@ semantic variant (apple, strawberry, basket, cup) swapped in.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -140,6 +141,14 @@ class PolicyRunner:
                     {"matching": 0.0, "triangulation": 0.0, "warping": time.perf_counter() - t0})
 
 
+def _warn_if_other_world(demos: str | Path, cfg: SceneConfig) -> None:
+    """Demos from another world may be the point (distractors added, a camera moved), so warn."""
+    from tether.sim.demos import scene_mismatch
+
+    if (why := scene_mismatch(demos, cfg)) is not None:
+        warnings.warn(f"{why}; warped plans may miss", stacklevel=3)
+
+
 def evaluate_policy(
     task: str,
     demos: str | Path,
@@ -162,6 +171,7 @@ def evaluate_policy(
     if not summaries:
         raise TetherError(f"{demos}: no successful demos of task {task!r}")
     cfg = config or load_config()
+    _warn_if_other_world(demos, cfg)
     world = SimWorld(cfg, variant=variant)
     pconf = PolicyConfig.for_scene(cfg, task)
     needs_matcher = policy in ("tether", "replay")
@@ -236,6 +246,7 @@ def run_with_pictures(
     if not summaries:
         raise TetherError(f"{demos}: no successful demos of task {task!r}")
     cfg = config or load_config()
+    _warn_if_other_world(demos, cfg)
     world = SimWorld(cfg, variant=variant)
     try:
         policy = TetherPolicy(summaries, make_matcher(correspondence, world),

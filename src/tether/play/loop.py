@@ -38,7 +38,7 @@ from tether.play.targets import sample_target
 from tether.policy import DemoDiagnostics, NoFeasibleDemoError, PolicyConfig, TetherPolicy, observe
 from tether.sim import tasks as sim_tasks
 from tether.sim.config import SceneConfig, load_config
-from tether.sim.demos import ensure_demos, open_or_create, successful_demos
+from tether.sim.demos import ensure_demos, open_or_create, scene_mismatch, successful_demos
 from tether.sim.layout import sample_layout
 from tether.sim.rollout import execute
 from tether.sim.world import SimWorld
@@ -213,6 +213,8 @@ class PlayLoop:
             missing = [t for t in self.library.names if t not in ds.tasks]
             if missing:
                 raise TetherError(f"{root}: no demos for task(s) {', '.join(missing)}")
+            if (why := scene_mismatch(ds, self.world.config)) is not None:
+                self.log(f"warning: {why}; their warped plans may miss")
             return root
         root = self.out / "demos"
         for i, task in enumerate(self.library.names):

@@ -6,8 +6,10 @@ the offending field (``objects.bowl.mass: must be > 0``), so users can fix their
 
 from __future__ import annotations
 
+import hashlib
+import json
 import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -101,6 +103,18 @@ class SceneConfig:
         object.
         """
         return self.regions.get(f"{surface}_{role}", self.regions[surface])
+
+    def fingerprint(self) -> str:
+        """A short hash of the world: geometry, objects, cameras, physics, placement.
+
+        Which objects play the fruit and container roles is left out, so a variant of a scene
+        shares its fingerprint. Episodes carry it, so demos recorded in another world (a resized
+        bowl, a moved camera) are caught before they are warped into this one.
+        """
+        d = asdict(self)
+        for k in ("fruit", "container", "source"):
+            d.pop(k)
+        return hashlib.sha1(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
     @property
     def timestep(self) -> float:

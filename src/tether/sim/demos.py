@@ -11,7 +11,7 @@ import numpy as np
 
 from tether.dataset import EpisodeDataset
 from tether.errors import DatasetError, SimError
-from tether.sim.config import SceneConfig
+from tether.sim.config import SceneConfig, load_config
 from tether.sim.expert import ScriptedExpert
 from tether.sim.layout import sample_layout
 from tether.sim.rollout import execute
@@ -61,12 +61,33 @@ def successful_demos(root: str | Path, task: str) -> int:
     return sum(m["task"] == task and bool(m["success"]) for m in EpisodeDataset.open(root).episodes_meta())
 
 
+def scene_mismatch(root: str | Path | EpisodeDataset, config: SceneConfig) -> str | None:
+    """Why the dataset's episodes do not belong to the world of ``config``, or None.
+
+    Episodes recorded before fingerprints existed carry none and are not held against it.
+    """
+    ds = root if isinstance(root, EpisodeDataset) else EpisodeDataset.open(root)
+    want = config.fingerprint()
+    other = sorted({fp for m in ds.episodes_meta()
+                    if (fp := (m.get("metadata") or {}).get("scene")) and fp != want})
+    if not other:
+        return None
+    return (f"{ds.root}: episodes were recorded in another world (scene {', '.join(other)}; this "
+            f"config, {config.source}, is scene {want}): objects, cameras or placement changed since")
+
+
 def ensure_demos(task: str, num: int, seed: int, root: str | Path, **kwargs: Any) -> RecordResult | None:
     """Record the demos of ``task`` that ``root`` lacks to hold ``num`` successes.
 
     The k-th missing demo is seeded ``seed + k`` after those present, so topping up a dataset
     continues the sequence a single recording would have drawn. Keywords go to :func:`record_demos`.
     """
+    root = Path(root)
+    config = kwargs.get("config")
+    if (root / "meta" / "info.json").exists():
+        why = scene_mismatch(root, config or load_config())
+        if why is not None:
+            raise DatasetError(f"{why}; record into a new folder, or delete this one to re-record")
     have = successful_demos(root, task)
     if have >= num:
         return None

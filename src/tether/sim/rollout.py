@@ -49,6 +49,7 @@ def execute(
         return None, ok
     meta = {
         "variant": world.variant,
+        "scene": world.config.fingerprint(),
         "roles": {"fruit": world.fruit, "container": world.container},
         "initial_objects": initial,
         "final_objects": world.object_state(),
