@@ -183,8 +183,10 @@ def test_no_progress_is_an_intervention_only_when_nothing_changes(setup, tmp_pat
 
 
 def test_a_success_that_needed_an_intervention_does_not_join_the_library(setup, tmp_path):
+    import dataclasses
+
     demos, lib = setup
-    loop = PlayLoop(_config(tmp_path, demos, lib, 3))
+    loop = PlayLoop(dataclasses.replace(_config(tmp_path, demos, lib, 3), add_successes=True))
     loop.run()
     wins = [r for r in loop.records if r.get("verdict") and r.get("episode") is not None]
     assert wins, "the oracle policy should succeed at least once in 3 attempts"

@@ -242,8 +242,8 @@ def play_cmd(
     demos: Annotated[Path | None, typer.Option("--demos", help="Demos of every task.")] = None,
     top_k: Annotated[int, typer.Option("--top-k")] = 3,
     library: Annotated[Path | None, typer.Option("--library", help="Task library (TOML).")] = None,
-    no_grow: Annotated[bool, typer.Option("--no-grow", help="Keep play successes out of the demo library.")]
-    = False,
+    grow: Annotated[bool, typer.Option("--grow/--no-grow",
+                                       help="Let play successes join the demo library.")] = False,
     config: ConfigOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
 ) -> None:
@@ -261,7 +261,7 @@ def play_cmd(
 
         cfg = PlayConfig(out=out, attempts=attempts, seed=seed, planner=planner, evaluator=evaluator,
                          correspondence=correspondence, demos=demos, top_k=top_k,
-                         add_successes=not no_grow, library=library, scene=_load(config))
+                         add_successes=grow, library=library, scene=_load(config))
 
         def table(stats) -> Table:
             s = stats.summary()

@@ -4,7 +4,7 @@ Each iteration: observe → sample a target task (rare successes first) → ask 
 plan ending in it → run the plan's first task with the Tether policy over the UCB bandit's top-k
 demos → record the rollout → judge it (a VLM evaluator runs in the background while the next
 attempt starts) → commit the episode and the attempt's record → update the bandit and counts.
-Successful rollouts can join the demo library.
+With ``add_successes`` (``tether play --grow``), successful rollouts also join the demo library.
 
 Crash safety: an attempt is committed by appending its episode to the play dataset and then one
 JSON line to ``play_log.jsonl``; the episode's metadata carries the same record, so a kill between
@@ -61,7 +61,10 @@ class PlayConfig:
     demos_per_task: int = 10
     top_k: int = 3
     temperature: float = 10.0
-    add_successes: bool = True
+    # successes join the demo library (off by default, as in the paper's Algorithm 1): each warp
+    # adds its placement error to the next, so warping warped rollouts drifts (measured: release
+    # offsets from the bowl's axis grew from 3.8 to 5.8 cm at the 90th percentile by generation 5)
+    add_successes: bool = False
     save_infeasible_views: bool = True  # PNGs of the scene when no demo fits, under out/infeasible/
     library: Path | None = None
     scene: SceneConfig | None = None
