@@ -78,7 +78,7 @@ def main() -> None:
     rows = []
     print(f"{base.fruit} dropped {RELEASE_DROP * 100:.1f} cm above the {base.container}'s floor, "
           f"{args.trials} trials per cell: lying / trials (median tilt deg)")
-    head = " ".join(f"{o * 100:>9.0f}cm" for o in args.offsets)
+    head = " ".join(f"{o * 100:>9.1f}cm" for o in args.offsets)
     print(f"{'container':>16} {'floor':>6} {'rim':>6} | {head}")
     for name, floor, rim in shapes:
         cfg = with_shape(base, floor, rim)

@@ -21,7 +21,7 @@ import numpy as np
 
 from tether.evaluation import evaluate_policy, latency_split
 from tether.sim.demos import ensure_demos
-from tether.sim.tasks import TASK_NAMES
+from tether.sim.tasks import TASK_NAMES, get_task
 
 VARIANT_COLUMNS = [("pineapple-table-bowl", v) for v in ("apple", "strawberry", "basket", "cup")]
 
@@ -36,7 +36,11 @@ def columns(spec: str) -> list[tuple[str, str | None]]:
         return VARIANT_COLUMNS
     out = []
     for item in spec.split(","):
+        if item in ("all", "play", "variants"):  # groups may be combined: play,variants
+            out += columns(item)
+            continue
         task, _, variant = item.partition(":")
+        get_task(task)  # an unknown name fails here, before any demo is recorded
         out.append((task, variant or None))
     return out
 
