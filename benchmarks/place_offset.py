@@ -20,20 +20,23 @@ from pathlib import Path
 import numpy as np
 
 from tether.dataset import EpisodeDataset
+from tether.dropoff import release_waypoints
 from tether.evaluation import evaluate_policy
 from tether.sim.config import load_config
 from tether.sim.tasks import LYING_COS
+from tether.sim.world import ObjectPose
+from tether.summary import toggle_waypoints
 
 TASK = "pineapple-table-bowl"
 
 
 def release_offset(actions: np.ndarray, container_xy: np.ndarray) -> float:
     """Horizontal distance (m) from the container's axis to the TCP where the gripper last opened."""
-    g = actions[:, 7]
-    opened = np.flatnonzero((g[:-1] > 0.5) & (g[1:] < 0.5))
-    if not len(opened):
+    toggles = toggle_waypoints(actions)
+    opened = release_waypoints(actions, toggles)
+    if not opened:
         return float("nan")
-    return float(np.linalg.norm(actions[opened[-1] + 1, :2] - container_xy))
+    return float(np.linalg.norm(actions[toggles[opened[-1]], :2] - container_xy))
 
 
 def main() -> None:
@@ -58,8 +61,8 @@ def main() -> None:
         ep = ds.read(i, load_frames=False)
         md = ep.metadata
         bowl = np.asarray(md["initial_objects"][md["roles"]["container"]]["position"])
-        q = md["final_objects"][md["roles"]["fruit"]]["quat"]
-        up_z = 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2)
+        fruit = md["final_objects"][md["roles"]["fruit"]]
+        up_z = ObjectPose(np.asarray(fruit["position"]), np.asarray(fruit["quat"])).up[2]
         rows.append({"trial": i, "offset_m": release_offset(ep.actions, bowl[:2]),
                      "success": bool(ep.success), "lying": bool(up_z < LYING_COS),
                      "source_episode": md.get("source_episode")})
