@@ -12,9 +12,12 @@ import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tether.errors import ConfigError
+
+if TYPE_CHECKING:
+    from tether.sim.challenge.config import ChallengeConfig
 
 OBJECT_KINDS = ("pineapple", "round_fruit", "bowl", "basket", "cup", "box")
 ROLES = ("fruit", "container", "distractor")
@@ -94,6 +97,8 @@ class SceneConfig:
     variants: dict[str, dict[str, str]]
     cameras: dict[str, CameraConfig]
     source: str = field(default="<default>", compare=False)
+    # a challenge task's fixtures (tether.sim.challenge); None in the play world
+    challenge: ChallengeConfig | None = None
 
     def region(self, surface: str, role: str | None = None) -> Region:
         """Where objects of ``role`` are placed on ``surface``: ``SURFACE_ROLE`` if given, else ``SURFACE``.
@@ -114,6 +119,8 @@ class SceneConfig:
         d = asdict(self)
         for k in ("fruit", "container", "source"):
             d.pop(k)
+        if d["challenge"] is None:  # the play world's fingerprint predates challenge scenes
+            d.pop("challenge")
         return hashlib.sha1(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
     @property

@@ -202,6 +202,10 @@ class ScriptedExpert:
 
     def _plan_once(self, task_name: str, style: ExpertStyle) -> NDArray[np.float64]:
         task = get_task(task_name)
+        if task.role == "challenge":  # their own keyframes and style (tether.sim.challenge.expert)
+            from tether.sim.challenge.expert import plan_challenge
+
+            return plan_challenge(self.world, task_name, self.rng)
         keys = getattr(self, f"_{task.role}_{task.source}_{task.target}")(style)
         p0, q0 = self.world.tcp_pose()
         hz = self.world.config.control_hz

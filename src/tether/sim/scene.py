@@ -247,6 +247,12 @@ def build_mjcf(cfg: SceneConfig, distractor_names: list[str] | None = None) -> s
         a, b = object_body(obj, seed=101 + 17 * i + sum(map(ord, obj.name)))
         assets.append(a)
         bodies.append(b)
+    if cfg.challenge is not None:  # a challenge task's fixtures (tether.sim.challenge)
+        from tether.sim.challenge.scene import challenge_mjcf
+
+        a, b = challenge_mjcf(cfg.challenge)
+        assets.append(a)
+        bodies.append(b)
     t = cfg.table
     table_tex = noise_texture(t.color, 7, size=512, contrast=0.35, kind=t.texture)
     shelf_tex = noise_texture(cfg.shelf.color, 11, size=256, contrast=0.3, kind=cfg.shelf.texture)

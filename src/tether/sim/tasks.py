@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tether.errors import SimError
+from tether.sim.challenge import CHALLENGE_INSTRUCTIONS, CHALLENGE_TASK_NAMES, is_challenge
 from tether.sim.scene import BOTTOM_THICKNESS
 from tether.sim.world import ObjectPose, SimWorld
 from tether.tasks import PLAY_TASKS
@@ -38,11 +39,18 @@ TASKS: dict[str, Task] = {
     t.name: Task(t.name, str(t.role), str(t.source), str(t.target), t.instruction) for t in PLAY_TASKS
 }
 TASK_NAMES = tuple(TASKS)
+# The paper's four challenging tasks (tether.sim.challenge): each in its own scene; role "challenge".
+CHALLENGE_TASKS: dict[str, Task] = {
+    n: Task(n, "challenge", "", "", text) for n, text in CHALLENGE_INSTRUCTIONS.items()
+}
+ALL_TASK_NAMES = TASK_NAMES + CHALLENGE_TASK_NAMES
 
 
 def get_task(name: str) -> Task:
+    if name in CHALLENGE_TASKS:
+        return CHALLENGE_TASKS[name]
     if name not in TASKS:
-        raise SimError(f"unknown task {name!r}; known tasks: {', '.join(TASK_NAMES)}")
+        raise SimError(f"unknown task {name!r}; known tasks: {', '.join(ALL_TASK_NAMES)}")
     return TASKS[name]
 
 
@@ -181,6 +189,10 @@ def evaluate(world: SimWorld, task_name: str, start: dict[str, ObjectPose]) -> t
     Success: the moved object is at the target, released and at rest (a container also upright),
     and every other object stayed within ``DISTURB_TOLERANCE`` of where it started.
     """
+    if is_challenge(task_name):
+        from tether.sim.challenge.tasks import evaluate as evaluate_challenge
+
+        return evaluate_challenge(world, task_name, start)
     task = get_task(task_name)
     mover = _mover(world, task)
     where = location(world, mover)

@@ -129,8 +129,14 @@ class SimTruth:
 
     def reset_scene(self, rng: np.random.Generator, task: str | None = None) -> None:
         """A fresh random scene laid out for ``task`` (any task when None), arm at home."""
+        from tether.sim.challenge import is_challenge
         from tether.sim.layout import sample_layout
 
+        if is_challenge(task):
+            from tether.sim.challenge.tasks import reset_scene
+
+            reset_scene(self.world, rng, str(task))
+            return
         self.world.reset(sample_layout(self.world, rng, task))
 
     def restore(self, objects: ObjectState) -> None:

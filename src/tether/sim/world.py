@@ -33,6 +33,7 @@ from tether.sim.scene import BOTTOM_THICKNESS, build_mjcf
 from tether.world import Observation, Outcome, Recording, RobotState, Workspace
 
 if TYPE_CHECKING:
+    from tether.sim.challenge.runtime import ChallengeRuntime
     from tether.sim.truth import SimTruth
 
 _MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
@@ -79,6 +80,12 @@ class SimWorld:
         self.fruit = cfg.fruit
         self.container = cfg.container
         self.object_names = [self.fruit, self.container, *self.distractor_names]
+        self.challenge: ChallengeRuntime | None = None
+        if cfg.challenge is not None:  # fixtures, marks, door: tether.sim.challenge
+            from tether.sim.challenge.runtime import ChallengeRuntime
+
+            self.challenge = ChallengeRuntime(self, cfg.challenge)
+            self.object_names += self.challenge.bodies
         self._arm_qadr = [self.model.joint(n).qposadr[0] for n in robot.JOINT_NAMES]
         self._arm_dadr = [self.model.joint(n).dofadr[0] for n in robot.JOINT_NAMES]
         self._finger_qadr = [self.model.joint(n).qposadr[0] for n in ("finger_left", "finger_right")]
@@ -147,6 +154,8 @@ class SimWorld:
         for name, (pos, yaw) in placements.items():
             self.set_object_pose(name, pos, yaw)
         mujoco.mj_forward(self.model, self.data)
+        if self.challenge is not None:
+            self.challenge.reset()
         if settle:
             self.settle()
         self.time_steps = 0
@@ -261,6 +270,8 @@ class SimWorld:
 
     def _physics(self) -> None:
         mujoco.mj_step(self.model, self.data, nstep=self.config.physics_substeps)
+        if self.challenge is not None:
+            self.challenge.after_step(self.dt)  # e.g. marks the sponge has wiped
 
     def step(self, action: NDArray[np.float64]) -> None:
         """Apply one 15 Hz action: TCP target (xyz, wxyz) and gripper (≥ 0.5 closes)."""
