@@ -1,13 +1,17 @@
 """The paper's policy table, in simulation.
 
     python benchmarks/policy_table.py --out runs/bench [--trials 20] [--backends oracle,sift]
-        [--num-demos 10,5,1] [--columns all|play|variants|TASK[:VARIANT],...] [--demos DIR]
+        [--num-demos 10,5,1] [--columns all|play|variants|challenge|TASK[:VARIANT],...] [--demos DIR]
+        [--resume]
 
 Rows: tether with 10, 5 and 1 demos per correspondence backend, replay, pose-oracle. Columns: the
-six play tasks, and pineapple-table-bowl with the apple, strawberry, basket and cup variants.
-Demos (10 per task, scripted expert) are recorded into ``--demos`` when missing. Success comes
-from the simulator's predicates only. Prints a markdown table and writes JSON with every trial,
-plus decision latency split into matching, triangulation and warping.
+six play tasks, pineapple-table-bowl with the apple, strawberry, basket and cup variants, and
+(``challenge``) the paper's four challenging tasks, each in its own scene (wipe-board,
+open-cabinet, hang-tape, insert-pod; their demos go to ``DEMOS/challenge/<task>``, a dataset per
+world). Demos (10 per task, scripted expert) are recorded into ``--demos`` when missing. Success
+comes from the simulator's predicates only. Prints a markdown table and writes JSON with every
+trial, a 95 % (Wilson) interval per cell, plus decision latency split into matching,
+triangulation and warping. ``--resume`` keeps the cells already in the JSON.
 """
 
 from __future__ import annotations
@@ -19,11 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
+from tether.sim.challenge import CHALLENGE_TASK_NAMES, is_challenge
 from tether.sim.demos import ensure_demos
 from tether.sim.evaluation import evaluate_policy, latency_split
 from tether.sim.tasks import TASK_NAMES, get_task
 
 VARIANT_COLUMNS = [("pineapple-table-bowl", v) for v in ("apple", "strawberry", "basket", "cup")]
+CHALLENGE_COLUMNS: list[tuple[str, str | None]] = [(t, None) for t in CHALLENGE_TASK_NAMES]
+GROUPS = ("all", "play", "variants", "challenge")
 
 
 def columns(spec: str) -> list[tuple[str, str | None]]:
@@ -34,9 +41,11 @@ def columns(spec: str) -> list[tuple[str, str | None]]:
         return play
     if spec == "variants":
         return VARIANT_COLUMNS
+    if spec == "challenge":
+        return CHALLENGE_COLUMNS
     out = []
     for item in spec.split(","):
-        if item in ("all", "play", "variants"):  # groups may be combined: play,variants
+        if item in GROUPS:  # groups may be combined: play,variants
             out += columns(item)
             continue
         task, _, variant = item.partition(":")
@@ -45,9 +54,25 @@ def columns(spec: str) -> list[tuple[str, str | None]]:
     return out
 
 
+def demos_for(root: Path, task: str) -> Path:
+    """A challenge task's demos live in their own dataset: its world is another scene."""
+    return root / "challenge" / task if is_challenge(task) else root
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate k/n."""
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return float(max(c - h, 0.0)), float(min(c + h, 1.0))
+
+
 def record_missing(root: Path, tasks: list[str], num: int) -> None:
     for task in tasks:
-        if ensure_demos(task, num, 0, root) is not None:
+        if ensure_demos(task, num, 0, demos_for(root, task)) is not None:
             print(f"recorded demos of {task}", flush=True)
 
 
@@ -63,6 +88,7 @@ def main() -> None:
     ap.add_argument("--baselines", default="replay,pose-oracle")
     ap.add_argument("--cross-view", default=None,
                     help="matcher for the cross-view safety check of tether/replay rows (default off)")
+    ap.add_argument("--resume", action="store_true", help="keep the cells already in the JSON")
     args = ap.parse_args()
     demos = args.demos or args.out / "demos"
     cols = columns(args.columns)
@@ -75,15 +101,30 @@ def main() -> None:
     cell: dict[tuple[str, str, int, str, str | None], float] = {}
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "policy_table.json"
+    done: dict[tuple, dict] = {}
+    if args.resume and path.exists():
+        for e in json.loads(path.read_text())["rows"]:
+            v = None if e["variant"] == "default" else e["variant"]
+            b = "none" if e["policy"] == "pose-oracle" else e["correspondence"]
+            done[(e["policy"], b, e["num_demos"], e["task"], v, e["cross_view"], e["trials"])] = e
     for policy, backend, k in rows:
         for task, variant in cols:
+            key = (policy, backend, k, task, variant, args.cross_view, args.trials)
+            if key in done:
+                entry = done[key]
+                results.append(entry)
+                cell[(policy, backend, k, task, variant)] = entry["success_rate"]
+                continue
             t0 = time.perf_counter()
-            res = evaluate_policy(task, demos, trials=args.trials, seed=args.seed, policy=policy,
-                                  correspondence=backend if backend != "none" else "oracle",
+            res = evaluate_policy(task, demos_for(demos, task), trials=args.trials, seed=args.seed,
+                                  policy=policy, correspondence=backend if backend != "none" else "oracle",
                                   num_demos=k, variant=variant, cross_view=args.cross_view)
             entry = {**res.summary(), "cross_view": args.cross_view, "latency": latency_split(res),
+                     "ci95": wilson(res.successes, res.trials), "seed": args.seed,
                      "wall_s": time.perf_counter() - t0,
-                     "failures": [r.reason for r in res.results if not r.success]}
+                     "failures": [r.reason for r in res.results if not r.success],
+                     "trials_log": [{"trial": r.trial, "success": r.success, "reason": r.reason,
+                                     "source": r.source, "decision_s": r.decision_s} for r in res.results]}
             if policy == "pose-oracle":
                 entry["correspondence"] = "none"
             results.append(entry)

@@ -1,15 +1,19 @@
 """Simulator speed (x real time) by camera count and resolution, and scripted-expert success.
 
     python benchmarks/sim_speed.py --out runs/bench [--seeds 20] [--speed-steps 300]
+        [--scenes play,challenge]
 
 Speed counts everything a recording step does except video encoding: IK, physics sub-steps and
-rendering every camera. Success comes from the simulator's task predicates.
+rendering every camera. Success comes from the simulator's task predicates. ``challenge`` adds
+each challenge task's scene (its fixtures, and the sponge's mark tracking) at 2 cameras, 320x240,
+and the challenge experts' success. The load average is recorded beside the numbers.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -17,22 +21,22 @@ from pathlib import Path
 import numpy as np
 
 from tether.sim import tasks
-from tether.sim.config import load_config
+from tether.sim.challenge import CHALLENGE_TASK_NAMES
+from tether.sim.challenge.config import scene_for
 from tether.sim.expert import ScriptedExpert
-from tether.sim.layout import sample_layout
 from tether.sim.world import SimWorld
 
 
-def speed(num_cams: int, width: int, height: int, steps: int) -> float:
-    cfg = load_config()
+def speed(num_cams: int, width: int, height: int, steps: int, task: str = "pineapple-table-bowl") -> float:
+    cfg = scene_for(task)
     cams = {n: replace(c, width=width, height=height) for n, c in cfg.cameras.items()}
     names = ["left", "right", "wrist"][:num_cams]
     world = SimWorld(replace(cfg, cameras=cams), cameras=names)
     rng = np.random.default_rng(0)
     done, wall = 0, 0.0
     while done < steps:
-        world.reset(sample_layout(world, rng, "pineapple-table-bowl"))
-        plan = ScriptedExpert(world, rng).plan("pineapple-table-bowl")
+        world.truth.reset_scene(rng, task)
+        plan = ScriptedExpert(world, rng).plan(task)
         t0 = time.perf_counter()
         for a in plan[: steps - done]:
             world.step(a)
@@ -44,14 +48,14 @@ def speed(num_cams: int, width: int, height: int, steps: int) -> float:
     return done * world.dt / wall
 
 
-def expert_success(seeds: int) -> dict[str, dict[str, float]]:
-    world = SimWorld(render=False, cameras=[])
+def expert_success(seeds: int, names: tuple[str, ...] = tasks.TASK_NAMES) -> dict[str, dict[str, float]]:
     out = {}
-    for task in tasks.TASK_NAMES:
+    for task in names:
+        world = SimWorld(scene_for(task), render=False, cameras=[])
         wins, fails = 0, []
         for seed in range(seeds):
             rng = np.random.default_rng(seed)
-            world.reset(sample_layout(world, rng, task))
+            world.truth.reset_scene(rng, task)
             start = world.truth.snapshot()
             world.execute(ScriptedExpert(world, rng).plan(task))
             outcome = world.truth.evaluate(task, start)
@@ -60,7 +64,7 @@ def expert_success(seeds: int) -> dict[str, dict[str, float]]:
             if not ok:
                 fails.append(f"seed {seed}: {reason}")
         out[task] = {"successes": wins, "trials": seeds, "rate": wins / seeds, "failures": fails}
-    world.close()
+        world.close()
     return out
 
 
@@ -69,27 +73,40 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("runs/bench"))
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--speed-steps", type=int, default=300)
+    ap.add_argument("--scenes", default="play", help="play, challenge or play,challenge")
     args = ap.parse_args()
+    scenes = args.scenes.split(",")
+    load_before = os.getloadavg()
     rows = []
-    for w, h in ((320, 240), (640, 480)):
-        for n in (0, 2, 3):
-            if n == 0 and w == 640:
-                continue
-            rows.append({"cameras": n, "resolution": f"{w}x{h}",
-                         "x_real_time": round(speed(n, w, h, args.speed_steps), 2)})
-    success = expert_success(args.seeds)
+    if "play" in scenes:
+        for w, h in ((320, 240), (640, 480)):
+            for n in (0, 2, 3):
+                if n == 0 and w == 640:
+                    continue
+                rows.append({"scene": "play", "cameras": n, "resolution": f"{w}x{h}",
+                             "x_real_time": round(speed(n, w, h, args.speed_steps), 2)})
+    if "challenge" in scenes:
+        for task in CHALLENGE_TASK_NAMES:
+            for n in (0, 2):
+                rows.append({"scene": task, "cameras": n, "resolution": "320x240",
+                             "x_real_time": round(speed(n, 320, 240, args.speed_steps, task), 2)})
+    names = (tasks.TASK_NAMES if "play" in scenes else ()) + (
+        CHALLENGE_TASK_NAMES if "challenge" in scenes else ())
+    success = expert_success(args.seeds, names)
+    load = {"before": load_before, "after": os.getloadavg(), "cpus": os.cpu_count()}
     print("\n## Simulator speed (15 Hz control, 30 physics sub-steps, IK each step)\n")
-    print("| cameras | resolution | x real time |\n|---|---|---|")
+    print(f"load average before {load_before[0]:.1f}, after {load['after'][0]:.1f} on {load['cpus']} CPUs\n")
+    print("| scene | cameras | resolution | x real time |\n|---|---|---|---|")
     for r in rows:
         res = r["resolution"] if r["cameras"] else "-"
-        print(f"| {r['cameras']} | {res} | {r['x_real_time']:.1f} |")
+        print(f"| {r['scene']} | {r['cameras']} | {res} | {r['x_real_time']:.1f} |")
     print(f"\n## Scripted expert success ({args.seeds} seeds, simulator predicates)\n")
     print("| task | successes | rate |\n|---|---|---|")
     for t, s in success.items():
         print(f"| {t} | {s['successes']}/{s['trials']} | {s['rate']:.2f} |")
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "sim_speed.json"
-    path.write_text(json.dumps({"speed": rows, "expert": success}, indent=2))
+    path.write_text(json.dumps({"speed": rows, "expert": success, "load_average": load}, indent=2))
     print(f"\nwrote {path}")
 
 

@@ -73,12 +73,12 @@ def sim_snapshot(
     try:
         import numpy as np
 
-        from tether.sim.layout import sample_layout
+        from tether.sim.challenge.config import scene_for
         from tether.sim.world import SimWorld
         from tether.viz import image_grid, save_image
 
-        with SimWorld(_load(config, distractors), variant=variant) as world:
-            world.reset(sample_layout(world, np.random.default_rng(seed), task))
+        with SimWorld(scene_for(task, _load(config, distractors)), variant=variant) as world:
+            world.truth.reset_scene(np.random.default_rng(seed), task)
             images = world.render()
             out.mkdir(parents=True, exist_ok=True)
             for cam, img in images.items():

@@ -11,9 +11,9 @@ import numpy as np
 
 from tether.data import EpisodeDataset
 from tether.errors import DatasetError, SimError
-from tether.sim.config import SceneConfig, load_config
+from tether.sim.challenge.config import scene_for
+from tether.sim.config import SceneConfig
 from tether.sim.expert import ScriptedExpert
-from tether.sim.layout import sample_layout
 from tether.sim.tasks import get_task, instruction
 from tether.sim.world import SimWorld
 from tether.world import Recording
@@ -85,7 +85,7 @@ def ensure_demos(task: str, num: int, seed: int, root: str | Path, **kwargs: Any
     root = Path(root)
     config = kwargs.get("config")
     if (root / "meta" / "info.json").exists():
-        why = scene_mismatch(root, config or load_config())
+        why = scene_mismatch(root, scene_for(task, config))
         if why is not None:
             raise DatasetError(f"{why}; record into a new folder, or delete this one to re-record")
     have = successful_demos(root, task)
@@ -120,13 +120,13 @@ def record_demos(
     if num < 1:
         raise SimError(f"num must be at least 1, got {num}")
     limit = max_attempts or 3 * num
-    world = SimWorld(config, variant=variant)
+    world = SimWorld(scene_for(task, config), variant=variant)
     try:
         ds = open_or_create(out, world)
         res = RecordResult(task, 0, 0, [])
         while res.successes < num and res.attempts < limit:
             rng = attempt_seed(seed, task, res.attempts)
-            world.reset(sample_layout(world, rng, task))
+            world.truth.reset_scene(rng, task)
             plan = ScriptedExpert(world, rng).plan(task)
             start = world.truth.snapshot()
             out = world.execute(plan, record=Recording(

@@ -29,7 +29,8 @@ from tether.policies import (
     TetherPolicy,
     make_policy,
 )
-from tether.sim.config import SceneConfig, load_config
+from tether.sim.challenge.config import scene_for
+from tether.sim.config import SceneConfig
 from tether.sim.tasks import get_task, instruction
 from tether.sim.world import SimWorld
 from tether.summary import feature_cache_dir, load_summaries
@@ -132,7 +133,7 @@ def evaluate_policy(
     summaries = load_summaries(demos, task, limit=num_demos)
     if not summaries:
         raise TetherError(f"{demos}: no successful demos of task {task!r}")
-    cfg = config or load_config()
+    cfg = scene_for(task, config)  # a challenge task brings its own scene
     _warn_if_other_world(demos, cfg)
     world = SimWorld(cfg, variant=variant)
     pconf = PolicyConfig.for_world(world, task_spec(task))
@@ -210,7 +211,7 @@ def run_with_pictures(
     summaries = load_summaries(demos, task, limit=num_demos)
     if not summaries:
         raise TetherError(f"{demos}: no successful demos of task {task!r}")
-    cfg = config or load_config()
+    cfg = scene_for(task, config)  # a challenge task brings its own scene
     _warn_if_other_world(demos, cfg)
     world = SimWorld(cfg, variant=variant)
     try:

@@ -29,7 +29,8 @@ from tether.rotations import quat_to_matrix, rot_z, yaw_of_matrix
 from tether.sim import robot
 from tether.sim.truth import SceneRecord, SimTruth
 
-SYMMETRY_ORDER = {"pineapple": 0, "round_fruit": 0, "bowl": 0, "cup": 0, "basket": 4, "box": 4}
+SYMMETRY_ORDER = {"pineapple": 0, "round_fruit": 0, "bowl": 0, "cup": 0, "basket": 4, "box": 4,
+                  "pod": 0}  # challenge bodies go by name (the pod is a cylinder; the rest turn little)
 
 
 def symmetric_target_rotation(Rs: NDArray[np.float64], Rt: NDArray[np.float64], order: int
@@ -130,11 +131,14 @@ class OracleMatcher:
         for k, g in enumerate(geoms):
             if g < 0:
                 continue
-            body = w.model.body(w.model.geom_bodyid[g]).name
+            # a part of an articulated object (a cabinet's door) moves with its root body; both
+            # scenes start with the joints as they were reset (a closed door)
+            body = w.model.body(w.model.body_rootid[w.model.geom_bodyid[g]]).name
             if body in src_objs and body in tgt_objs:
                 ps, Rs = np.asarray(src_objs[body]["position"]), quat_to_matrix(src_objs[body]["quat"])
                 pt, Rt = np.asarray(tgt_objs[body]["position"]), quat_to_matrix(tgt_objs[body]["quat"])
-                order = SYMMETRY_ORDER.get(w.config.objects[body].kind, 1)
+                kind = w.config.objects[body].kind if body in w.config.objects else body
+                order = SYMMETRY_ORDER.get(kind, 1)
                 if order != 1:
                     Rt = symmetric_target_rotation(Rs, Rt, order)
                 moved[k] = Rt @ (scales.get(body, np.ones(3)) * (Rs.T @ (X[k] - ps))) + pt

@@ -246,7 +246,8 @@ def parse_challenge(data: dict[str, Any], task: str) -> tuple[ChallengeConfig, d
         raise ConfigError(f"unknown challenge task {task!r}; known: {', '.join(CHALLENGE_TASK_NAMES)}")
     extra = sorted(set(data) - {"clutter", *CHALLENGE_TASK_NAMES})
     if extra:
-        raise ConfigError(f"{extra[0]}: unknown section (allowed: clutter, {', '.join(CHALLENGE_TASK_NAMES)})")
+        allowed = ", ".join(("clutter", *CHALLENGE_TASK_NAMES))
+        raise ConfigError(f"{extra[0]}: unknown section (allowed: {allowed})")
     clutter = _fill(ClutterConfig, data.get("clutter"), "clutter")
     sec = data.get(task)
     if not isinstance(sec, dict):
@@ -263,7 +264,8 @@ def parse_challenge(data: dict[str, Any], task: str) -> tuple[ChallengeConfig, d
     return ChallengeConfig(task, fixtures, clutter, tuple(sorted(cams))), cams
 
 
-def challenge_scene(task: str, base: SceneConfig | None = None, path: str | Path | None = None) -> SceneConfig:
+def challenge_scene(task: str, base: SceneConfig | None = None,
+                    path: str | Path | None = None) -> SceneConfig:
     """The scene of a challenge task: ``base`` (the default play world) plus the task's part."""
     if path is None:
         text = resources.files("tether.sim.configs").joinpath(CHALLENGE_CONFIG).read_text()

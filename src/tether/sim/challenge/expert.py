@@ -179,7 +179,7 @@ def plan_wipe(world: SimWorld, c: WipeConfig, rng: np.random.Generator) -> NDArr
     """Pick the sponge, press it on the board and wipe the marked area in rows, let go on the board."""
     s = ChallengeStyle.sample(rng)
     sponge, board = world.object_pose("sponge"), world.object_pose("board")
-    sx, sy, sz = c.sponge_size
+    sx, _, sz = c.sponge_size
     depth = rng.uniform(0.010, 0.014)
     grasp = sponge.position + np.array([0, 0, sz - depth])
     q = top_down(_yaw_near(sponge.yaw))

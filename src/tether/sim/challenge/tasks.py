@@ -77,7 +77,8 @@ def tape_on_hook(world: SimWorld, c: TapeConfig) -> tuple[bool, str]:
     z_arm = arm_z(c, along)
     off = float(np.hypot(rel[1], rel[2] - z_arm))
     if not (0.0 < along < c.arm_length + c.tip_radius):
-        return False, f"tape is not on the hook ({along * 100:.1f} cm along a {c.arm_length * 100:.1f} cm arm)"
+        return False, (f"tape is not on the hook ({along * 100:.1f} cm along a "
+                       f"{c.arm_length * 100:.1f} cm arm)")
     if off > c.inner_radius or rel[2] > z_arm:
         return False, f"tape is not on the hook (its centre is {off * 100:.1f} cm from the arm)"
     return True, "ok"
