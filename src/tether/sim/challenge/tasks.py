@@ -89,7 +89,7 @@ def evaluate_tape(world: SimWorld, c: TapeConfig, start: dict[str, ObjectPose]) 
         return False, "tape is still held"
     z = float(world.object_pose("tape").position[2])
     if z < c.outer_radius + 0.02:
-        return False, f"tape fell (centre {z * 100:.1f} cm above the table)"
+        return False, f"tape is down on the table or its holder (centre {z * 100:.1f} cm up)"
     ok, why = tape_on_hook(world, c)
     if not ok:
         return False, why
