@@ -224,13 +224,17 @@ def run_cmd(
     correspondence: Annotated[str, typer.Option("--correspondence")] = "sift",
     variant: VariantOpt = None,
     config: ConfigOpt = None,
+    trial: Annotated[int, typer.Option("--trial", help="The trial of `tether eval --seed` to show.")] = 0,
+    num_demos: Annotated[int, typer.Option("--num-demos")] = 10,
+    cross_view: Annotated[str | None, typer.Option("--cross-view")] = None,
 ) -> None:
     """One warped rollout with its pictures (correspondences, 3-D paths, rollout sheet and video)."""
     try:
         from tether.sim.evaluation import run_with_pictures
 
         rep = run_with_pictures(task, demos, out, seed=seed, correspondence=correspondence,
-                                variant=variant, config=_load(config))
+                                variant=variant, config=_load(config), trial=trial,
+                                num_demos=num_demos, cross_view=cross_view)
         (out / "report.json").write_text(json.dumps(rep, indent=2, default=float))
         status = "success" if rep.get("success") else f"failure ({rep.get('reason')})"
         _say(f"{task}: {status}; pictures in {out}")

@@ -202,8 +202,13 @@ def run_with_pictures(
     variant: str | None = None,
     config: SceneConfig | None = None,
     video: bool = True,
+    trial: int = 0,
+    cross_view: str | None = None,
 ) -> dict[str, Any]:
-    """One Tether rollout with the pictures a person wants: correspondences, 3-D paths, rollout."""
+    """One Tether rollout with the pictures a person wants: correspondences, 3-D paths, rollout.
+
+    ``seed`` and ``trial`` pick the scene as :func:`evaluate_policy` does, so a trial of a table
+    cell can be looked at (with the same ``cross_view`` check)."""
     from tether.viz import contact_sheet, correspondence_figure, save_image, save_video, trajectory_figure
 
     out = Path(out)
@@ -217,11 +222,13 @@ def run_with_pictures(
     try:
         policy = TetherPolicy(summaries, make_matcher(correspondence, world),
                               PolicyConfig.for_world(world, task_spec(task)),
+                              make_matcher(cross_view, world) if cross_view else None,
                               feature_cache=FeatureCache(feature_cache_dir(demos)))
-        world.truth.reset_scene(trial_rng(seed, 0), task)
+        world.truth.reset_scene(trial_rng(seed, trial), task)
         obs = world.observe()
         views = policy.views(obs)
-        report: dict[str, Any] = {"task": task, "seed": seed, "correspondence": correspondence,
+        report: dict[str, Any] = {"task": task, "seed": seed, "trial": trial,
+                                  "correspondence": correspondence, "cross_view": cross_view,
                                   "variant": variant or "default"}
         try:
             plan = policy.plan(obs)
