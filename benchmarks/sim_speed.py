@@ -1,7 +1,7 @@
 """Simulator speed (x real time) by camera count and resolution, and scripted-expert success.
 
     python benchmarks/sim_speed.py --out runs/bench [--seeds 20] [--speed-steps 300]
-        [--scenes play,challenge]
+        [--scenes play,challenge]   (--seeds 0: speed only; --speed-steps 0: experts only)
 
 Speed counts everything a recording step does except video encoding: IK, physics sub-steps and
 rendering every camera. Success comes from the simulator's task predicates. ``challenge`` adds
@@ -78,21 +78,25 @@ def main() -> None:
     scenes = args.scenes.split(",")
     load_before = os.getloadavg()
     rows = []
-    if "play" in scenes:
+    if args.speed_steps <= 0:  # experts only
+        scenes_speed: list[str] = []
+    else:
+        scenes_speed = scenes
+    if "play" in scenes_speed:
         for w, h in ((320, 240), (640, 480)):
             for n in (0, 2, 3):
                 if n == 0 and w == 640:
                     continue
                 rows.append({"scene": "play", "cameras": n, "resolution": f"{w}x{h}",
                              "x_real_time": round(speed(n, w, h, args.speed_steps), 2)})
-    if "challenge" in scenes:
+    if "challenge" in scenes_speed:
         for task in CHALLENGE_TASK_NAMES:
             for n in (0, 2):
                 rows.append({"scene": task, "cameras": n, "resolution": "320x240",
                              "x_real_time": round(speed(n, 320, 240, args.speed_steps, task), 2)})
     names = (tasks.TASK_NAMES if "play" in scenes else ()) + (
         CHALLENGE_TASK_NAMES if "challenge" in scenes else ())
-    success = expert_success(args.seeds, names)
+    success = expert_success(args.seeds, names) if args.seeds > 0 else {}
     load = {"before": load_before, "after": os.getloadavg(), "cpus": os.cpu_count()}
     print("\n## Simulator speed (15 Hz control, 30 physics sub-steps, IK each step)\n")
     print(f"load average before {load_before[0]:.1f}, after {load['after'][0]:.1f} on {load['cpus']} CPUs\n")
