@@ -92,7 +92,7 @@ def main() -> None:
     args = ap.parse_args()
     demos = args.demos or args.out / "demos"
     cols = columns(args.columns)
-    record_missing(demos, sorted({t for t, _ in cols}), 10)
+    ready: set[str] = set()  # demos are recorded (when missing) just before a task's first cell
     rows = [("tether", b, k) for b in args.backends.split(",") if b
             for k in (int(x) for x in args.num_demos.split(","))]
     rows += [(p, args.backends.split(",")[0] if p == "replay" else "none", 10)
@@ -115,6 +115,9 @@ def main() -> None:
                 results.append(entry)
                 cell[(policy, backend, k, task, variant)] = entry["success_rate"]
                 continue
+            if task not in ready:
+                record_missing(demos, [task], 10)
+                ready.add(task)
             t0 = time.perf_counter()
             res = evaluate_policy(task, demos_for(demos, task), trials=args.trials, seed=args.seed,
                                   policy=policy, correspondence=backend if backend != "none" else "oracle",

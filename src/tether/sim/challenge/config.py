@@ -66,8 +66,9 @@ class CabinetConfig:
 class TapeConfig:
     """A roll of tape standing in a two-rail holder, and a hook stand with a short arm.
 
-    The hook's arm points at the robot (-x) from the top of a post, falling slightly towards a
-    small upturned tip; the roll hangs when the arm passes through its hole.
+    The hook's arm points at the robot (-x) from the top of a post in front of a wall plate,
+    falling slightly towards a small upturned tip; the roll hangs when the arm passes through its
+    hole.
     """
 
     holder: Placement
@@ -83,6 +84,9 @@ class TapeConfig:
     arm_radius: float = 0.004
     post_radius: float = 0.006
     post_lip: float = 0.003  # the post stands this far above the arm's root: a stop for the roll
+    # a board behind the post, as a hook on a wall has: seen behind the roll where it is let go
+    plate: Vec3 = (0.008, 0.16, 0.09)  # thickness (x), width (y), height (z)
+    plate_gap: float = 0.003  # between the post and the plate
     tip_radius: float = 0.0025
     tip_rise: float = 0.005  # above the arm's top
     arm_slope: float = 10.0  # deg the arm falls towards its tip: a roll on it does not slide off the root

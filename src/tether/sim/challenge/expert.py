@@ -146,8 +146,8 @@ def plan_tape(world: SimWorld, c: TapeConfig, rng: np.random.Generator) -> NDArr
     p.move([Keyframe(hang, q_hang, CLOSED, hold=0.2),
             Keyframe(rest, q_hang, CLOSED, hold=0.2),
             Keyframe(rest, q_hang, OPEN, hold=0.4)], s.speed * 0.4)
-    p.move([Keyframe(rest + np.array([0, 0, 0.07]), q_hang, OPEN)], s.speed)
-    return p.done()
+    p.move([Keyframe(rest + np.array([0, 0, 0.07]), q_hang, OPEN, hold=rng.uniform(0.8, 1.2))], s.speed)
+    return p.done()  # (watching the roll stop swinging)
 
 
 def plan_pod(world: SimWorld, c: PodConfig, rng: np.random.Generator) -> NDArray[np.float64]:

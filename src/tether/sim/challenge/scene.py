@@ -172,6 +172,9 @@ def _tape(c: TapeConfig) -> tuple[str, str]:
       <geom type="box" size="0.04 0.04 0.005" pos="0 0 0.005" material="mat_tape_holder" {_SOLID} friction="0.9 0.01 0.001"/>
       <geom name="hook_post" type="cylinder" fromto="0 0 0.01 0 0 {h + ra + c.post_lip:.5g}" size="{c.post_radius}"
             material="mat_hook" {_SOLID} friction="0.6 0.01 0.001"/>
+      <geom name="hook_plate" type="box" size="{_f(np.array(c.plate) / 2)}"
+            pos="{_f([c.post_radius + c.plate_gap + c.plate[0] / 2, 0, h - c.plate[2] / 2 + 0.04])}"
+            material="mat_tape_holder" {_SOLID} friction="0.6 0.01 0.001"/>
       <geom name="hook_arm" type="capsule" fromto="0 0 {h:.5g} {-L:.5g} 0 {ht:.5g}" size="{ra}"
             material="mat_hook" {_SOLID} friction="0.6 0.01 0.001"/>
       <geom name="hook_tip" type="capsule" fromto="{-L:.5g} 0 {ht:.5g} {-L:.5g} 0 {top - c.tip_radius:.5g}"

@@ -20,6 +20,7 @@ FIXTURE_TOLERANCE = 0.03  # m a fixture may be shoved
 CLUTTER_TOLERANCE = 0.05  # m, as the play tasks' DISTURB_TOLERANCE
 REST_SPEED = 0.05  # m/s
 POD_TILT = 12.0  # deg
+SWING_SPEED = 0.15  # m/s: a roll swinging on the hook hangs; one falling off moves faster
 
 
 def _part(world: SimWorld, task: str):
@@ -93,7 +94,7 @@ def evaluate_tape(world: SimWorld, c: TapeConfig, start: dict[str, ObjectPose]) 
     ok, why = tape_on_hook(world, c)
     if not ok:
         return False, why
-    if world.object_speed("tape") > REST_SPEED:
+    if world.object_speed("tape") > SWING_SPEED:
         return False, "tape is still moving"
     why = _common(world, start, ["hook"])
     return (False, why) if why else (True, "ok")
