@@ -3,6 +3,8 @@ PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.tether-installed
+# worlds at once on Ray workers (make run WORKERS=2); 1 runs in one process, without Ray
+WORKERS ?= 1
 export MUJOCO_GL ?= egl
 
 .PHONY: run test lint bench system-deps clean
@@ -18,8 +20,8 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/tether quickstart --out runs/default --num 10
-	$(BIN)/tether play --out runs/default/play --demos runs/default/demos --attempts 30
+	$(BIN)/tether quickstart --out runs/default --num 10 --workers $(WORKERS)
+	$(BIN)/tether play --out runs/default/play --demos runs/default/demos --attempts 30 --workers $(WORKERS)
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -2,12 +2,15 @@
 
     python benchmarks/policy_table.py --out runs/bench [--trials 20] [--backends oracle,sift]
         [--num-demos 10,5,1] [--columns all|play|variants|TASK[:VARIANT],...] [--demos DIR]
+        [--workers N [--address auto|ray://HOST:10001]]
 
 Rows: tether with 10, 5 and 1 demos per correspondence backend, replay, pose-oracle. Columns: the
 six play tasks, and pineapple-table-bowl with the apple, strawberry, basket and cup variants.
 Demos (10 per task, scripted expert) are recorded into ``--demos`` when missing. Success comes
 from the simulator's predicates only. Prints a markdown table and writes JSON with every trial,
-plus decision latency split into matching, triangulation and warping.
+plus decision latency split into matching, triangulation and warping. With ``--workers N`` the
+trials of each cell (and the missing demos) are spread over N Ray workers with the same seeds:
+the table is the sequential one; only the decision times differ.
 """
 
 from __future__ import annotations
@@ -19,9 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from tether.sim.demos import ensure_demos
+from tether.sim.demos import ensure_demos, ensure_demos_of
 from tether.sim.evaluation import evaluate_policy, latency_split
 from tether.sim.tasks import TASK_NAMES, get_task
+from tether.sim.workers import SimWorkers, sim_workers
 
 VARIANT_COLUMNS = [("pineapple-table-bowl", v) for v in ("apple", "strawberry", "basket", "cup")]
 
@@ -45,7 +49,13 @@ def columns(spec: str) -> list[tuple[str, str | None]]:
     return out
 
 
-def record_missing(root: Path, tasks: list[str], num: int) -> None:
+def record_missing(root: Path, tasks: list[str], num: int, workers: SimWorkers | None = None) -> None:
+    if workers is not None:
+        for task, res in zip(tasks, ensure_demos_of([(t, 0) for t in tasks], num, root, workers=workers),
+                             strict=True):
+            if res is not None:
+                print(f"recorded demos of {task}", flush=True)
+        return
     for task in tasks:
         if ensure_demos(task, num, 0, root) is not None:
             print(f"recorded demos of {task}", flush=True)
@@ -63,10 +73,22 @@ def main() -> None:
     ap.add_argument("--baselines", default="replay,pose-oracle")
     ap.add_argument("--cross-view", default=None,
                     help="matcher for the cross-view safety check of tether/replay rows (default off)")
+    ap.add_argument("--workers", type=int, default=1, help="Ray workers (1: in this process, no Ray)")
+    ap.add_argument("--address", default=None, help="Ray cluster: auto or ray://HOST:10001")
     args = ap.parse_args()
+    pool = sim_workers(args.workers, args.address)
+    try:
+        run(args, pool)
+    finally:
+        if pool is not None:
+            pool.close()
+
+
+def run(args: argparse.Namespace, pool: SimWorkers | None) -> None:
     demos = args.demos or args.out / "demos"
     cols = columns(args.columns)
-    record_missing(demos, sorted({t for t, _ in cols}), 10)
+    t_start = time.perf_counter()
+    record_missing(demos, sorted({t for t, _ in cols}), 10, pool)
     rows = [("tether", b, k) for b in args.backends.split(",") if b
             for k in (int(x) for x in args.num_demos.split(","))]
     rows += [(p, args.backends.split(",")[0] if p == "replay" else "none", 10)
@@ -80,7 +102,7 @@ def main() -> None:
             t0 = time.perf_counter()
             res = evaluate_policy(task, demos, trials=args.trials, seed=args.seed, policy=policy,
                                   correspondence=backend if backend != "none" else "oracle",
-                                  num_demos=k, variant=variant, cross_view=args.cross_view)
+                                  num_demos=k, variant=variant, cross_view=args.cross_view, workers=pool)
             entry = {**res.summary(), "cross_view": args.cross_view, "latency": latency_split(res),
                      "wall_s": time.perf_counter() - t0,
                      "failures": [r.reason for r in res.results if not r.success]}
@@ -90,7 +112,8 @@ def main() -> None:
             cell[(policy, backend, k, task, variant)] = res.success_rate
             print(f"{policy:11s} {backend:7s} k={k:2d} {task}{':' + variant if variant else '':12s} "
                   f"{res.successes}/{res.trials}  decision {res.mean_decision_s:.2f}s", flush=True)
-            path.write_text(json.dumps({"rows": results}, indent=2, default=float))
+            path.write_text(json.dumps({"rows": results, "workers": args.workers,
+                                        "wall_s": time.perf_counter() - t_start}, indent=2, default=float))
     header = [f"{t}{' (' + v + ')' if v else ''}" for t, v in cols]
     print("\n| policy | correspondence | demos | " + " | ".join(header) + " |")
     print("|---" * (3 + len(cols)) + "|")

@@ -49,6 +49,10 @@ def _fail(exc: Exception) -> None:
 
 
 DistractorOpt = Annotated[int | None, typer.Option("--distractors", help="Extra objects on the table.")]
+WorkersOpt = Annotated[int, typer.Option("--workers", min=1, help="Worlds at once, on Ray workers (1: in "
+                                         "this process, no Ray).")]
+AddressOpt = Annotated[str | None, typer.Option("--address", help="Ray cluster to run the workers on: "
+                                                "'auto' or ray://HOST:10001 (default: a local Ray).")]
 
 
 def _load(config: Path | None, distractors: int | None = None):
@@ -102,20 +106,28 @@ def demos_record(
     variant: VariantOpt = None,
     keep_failures: Annotated[bool, typer.Option("--keep-failures")] = False,
     distractors: DistractorOpt = None,
+    workers: WorkersOpt = 1,
+    address: AddressOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
 ) -> None:
     """Record scripted demonstrations of TASK into a LeRobot v3 dataset."""
     try:
         from tether.sim.demos import record_demos
+        from tether.sim.workers import sim_workers
 
-        with _bar(True) as bar:
-            tid = bar.add_task(task, total=num, status="")
+        pool = sim_workers(workers, address)
+        try:
+            with _bar(True) as bar:
+                tid = bar.add_task(task, total=num, status="")
 
-            def on_attempt(attempts: int, successes: int, ok: bool) -> None:
-                bar.update(tid, completed=successes, status=f"{attempts} attempts")
+                def on_attempt(attempts: int, successes: int, ok: bool) -> None:
+                    bar.update(tid, completed=successes, status=f"{attempts} attempts")
 
-            res = record_demos(task, num, seed, out, config=_load(config, distractors), variant=variant,
-                               keep_failures=keep_failures, progress=on_attempt)
+                res = record_demos(task, num, seed, out, config=_load(config, distractors), variant=variant,
+                                   keep_failures=keep_failures, progress=on_attempt, workers=pool)
+        finally:
+            if pool is not None:
+                pool.close()
         _say(f"{res.successes}/{res.attempts} attempts succeeded; dataset {out}")
         if as_json:
             print(json.dumps(res.to_dict()))
@@ -189,23 +201,32 @@ def eval_cmd(
     config: ConfigOpt = None,
     cross_view: Annotated[str | None, typer.Option("--cross-view", help="Matcher for the cross-view "
                                                    "safety check (off by default).")] = None,
+    workers: WorkersOpt = 1,
+    address: AddressOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
 ) -> None:
     """Evaluate a policy over seeded trials; success from the simulator's predicates."""
     try:
         from tether.sim.evaluation import evaluate_policy
+        from tether.sim.workers import sim_workers
 
-        with _bar(True) as bar:
-            tid = bar.add_task(f"{policy} {task}", total=trials, status="")
-            wins = [0]
+        pool = sim_workers(workers, address)
+        try:
+            with _bar(True) as bar:
+                tid = bar.add_task(f"{policy} {task}", total=trials, status="")
+                wins = [0]
 
-            def on_trial(r) -> None:
-                wins[0] += int(r.success)
-                bar.update(tid, advance=1, status=f"{wins[0]} successes")
+                def on_trial(r) -> None:
+                    wins[0] += int(r.success)
+                    bar.update(tid, advance=1, status=f"{wins[0]} successes")
 
-            res = evaluate_policy(task, demos, trials=trials, seed=seed, policy=policy,
-                                  correspondence=correspondence, num_demos=num_demos, variant=variant,
-                                  config=_load(config), progress=on_trial, cross_view=cross_view)
+                res = evaluate_policy(task, demos, trials=trials, seed=seed, policy=policy,
+                                      correspondence=correspondence, num_demos=num_demos, variant=variant,
+                                      config=_load(config), progress=on_trial, cross_view=cross_view,
+                                      workers=pool)
+        finally:
+            if pool is not None:
+                pool.close()
         s = res.summary()
         _say(f"{s['successes']}/{s['trials']} successes ({s['success_rate']:.0%}), "
                       f"{s['infeasible']} infeasible, {s['mean_decision_s']:.2f} s per decision")
@@ -266,9 +287,12 @@ def play_cmd(
     allow_changed: Annotated[bool, typer.Option(
         "--allow-changed", help="Resume even though settings differ from the run's saved ones.")] = False,
     config: ConfigOpt = None,
+    workers: WorkersOpt = 1,
+    address: AddressOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
 ) -> None:
-    """Run autonomous play for ATTEMPTS attempts in total (a rerun with the same --out resumes)."""
+    """Run autonomous play for ATTEMPTS attempts in total (a rerun with the same --out resumes,
+    with any number of --workers)."""
     if ctx.invoked_subcommand is not None:
         return
     if out is None:
@@ -278,6 +302,7 @@ def play_cmd(
         from rich.live import Live
 
         from tether.play.config import PlayConfig
+        from tether.play.loop import PlayLoop
         from tether.play.report import write_report
         from tether.sim.play import sim_play_loop
 
@@ -297,14 +322,16 @@ def play_cmd(
                 t.add_row(f"  {task}", str(v["successes"]), f"of {v['attempts']}", "", "")
             return t
 
-        loop = sim_play_loop(cfg, _load(config), allow_changed=allow_changed, log=lambda m: _say(m, "dim"))
+        loop = sim_play_loop(cfg, _load(config), allow_changed=allow_changed, log=lambda m: _say(m, "dim"),
+                             workers=workers, address=address)
         with Live(table(loop.stats), console=console, refresh_per_second=2) as live:
             loop.on_attempt = lambda _rec, stats: live.update(table(stats))
             try:
                 stats = loop.run()
             finally:
                 loop.close()
-                loop.world.close()
+                if isinstance(loop, PlayLoop):
+                    loop.world.close()
         write_report(out)
         _say(f"report: {out / 'report' / 'report.md'}")
         if as_json:
@@ -312,8 +339,7 @@ def play_cmd(
             keys = ("attempts", "successes", "success_rate", "true_successes", "unjudged", "interventions",
                     "interventions_truth", "attempts_per_hour", "per_task", "infeasible", "planner_failures",
                     "evaluator_failures", "planner_retries", "evaluator_retries")
-            print(json.dumps({**{k: s[k] for k in keys}, "planner": loop.planner.name,
-                              "evaluator": loop.judge.name, "detector": loop.detector.name,
+            print(json.dumps({**{k: s[k] for k in keys}, **loop.components, "workers": workers,
                               "correspondence": cfg.correspondence,
                               "privileged": s["privileged_attempts"] > 0}))
     except TetherError as exc:
@@ -340,52 +366,79 @@ def quickstart(
     seed: Annotated[int, typer.Option("--seed")] = 0,
     correspondence: Annotated[str, typer.Option("--correspondence")] = "sift",
     config: ConfigOpt = None,
+    workers: WorkersOpt = 1,
+    address: AddressOpt = None,
 ) -> None:
     """The default job: a snapshot, demos of every task (recorded if missing), and one warped
     rollout per task with its pictures and a success summary."""
     try:
-        from tether.data import EpisodeDataset
-        from tether.sim.demos import ensure_demos, successful_demos
-        from tether.sim.evaluation import run_with_pictures
-        from tether.sim.tasks import TASK_NAMES
-        from tether.viz import contact_sheet, save_image
+        from tether.sim.workers import sim_workers
 
-        sim_snapshot(out / "snapshot", config=config, seed=seed, variant=None, task=None,
-                     distractors=None)
-        demos = out / "demos"
-        with _bar() as bar:
-            tid = bar.add_task("recording demos", total=num * len(TASK_NAMES))
+        pool = sim_workers(workers, address)
+        try:
+            _quickstart(out, num, seed, correspondence, config, pool)
+        finally:
+            if pool is not None:
+                pool.close()
+    except TetherError as exc:
+        _fail(exc)
+
+
+def _quickstart(out: Path, num: int, seed: int, correspondence: str, config: Path | None, pool) -> None:
+    from tether.data import EpisodeDataset
+    from tether.sim.demos import ensure_demos, ensure_demos_of, successful_demos
+    from tether.sim.evaluation import run_with_pictures
+    from tether.sim.tasks import TASK_NAMES
+    from tether.viz import contact_sheet, save_image
+
+    sim_snapshot(out / "snapshot", config=config, seed=seed, variant=None, task=None, distractors=None)
+    demos = out / "demos"
+    with _bar() as bar:
+        tid = bar.add_task("recording demos", total=num * len(TASK_NAMES))
+        if pool is None:
             for task in TASK_NAMES:
                 bar.advance(tid, min(successful_demos(demos, task), num))
                 ensure_demos(task, num, seed, demos, config=_load(config),
                              progress=lambda _a, _s, ok: bar.advance(tid, int(ok)))
-        ds = EpisodeDataset.open(demos)
-        first = {}
-        for m in ds.episodes_meta():
-            first.setdefault(m["task"], m["index"])
-        for task, i in first.items():
-            save_image(out / "demo_sheets" / f"{task}.png", contact_sheet(ds.read(i)))
-        reports = []
-        with _bar() as bar:
-            tid = bar.add_task("warped rollouts", total=len(TASK_NAMES))
+        else:  # every task's attempts at once, stored task after task as above
+            bar.advance(tid, sum(min(successful_demos(demos, t), num) for t in TASK_NAMES))
+            ensure_demos_of([(t, seed) for t in TASK_NAMES], num, demos, workers=pool, config=_load(config),
+                            progress=lambda _j, _a, _s, ok: bar.advance(tid, int(ok)))
+    ds = EpisodeDataset.open(demos)
+    first = {}
+    for m in ds.episodes_meta():
+        first.setdefault(m["task"], m["index"])
+    for task, i in first.items():
+        save_image(out / "demo_sheets" / f"{task}.png", contact_sheet(ds.read(i)))
+    reports: dict[str, dict] = {}
+    with _bar() as bar:
+        tid = bar.add_task("warped rollouts", total=len(TASK_NAMES))
+        kwargs = {"seed": seed, "correspondence": correspondence, "config": _load(config)}
+        if pool is None:
             for task in TASK_NAMES:
-                rep = run_with_pictures(task, demos, out / "rollouts" / task, seed=seed,
-                                        correspondence=correspondence, config=_load(config))
-                reports.append(rep)
+                reports[task] = run_with_pictures(task, demos, out / "rollouts" / task, **kwargs)
                 bar.advance(tid)
-        lines = ["| task | success | source demo | reason |", "|---|---|---|---|"]
-        lines += [f"| {r['task']} | {'yes' if r.get('success') else 'no'} | {r.get('source', '-')} | "
-                  f"{r.get('reason', '')} |" for r in reports]
-        wins = sum(bool(r.get("success")) for r in reports)
-        (out / "summary.md").write_text(
-            f"# tether quickstart\n\n{wins}/{len(reports)} warped rollouts succeeded "
-            f"({correspondence} correspondence, {num} demos per task).\n\n" + "\n".join(lines) + "\n")
-        (out / "summary.json").write_text(json.dumps(reports, indent=2, default=float))
-        Console().print("\n".join(lines), markup=False)
-        _say(f"done: {wins}/{len(reports)} rollouts succeeded; see {out}/summary.md, "
-             f"{out}/rollouts/<task>/ and {out}/demo_sheets/")
-    except TetherError as exc:
-        _fail(exc)
+        else:
+            jobs = [(task, str(demos), kwargs) for task in TASK_NAMES]
+            for j, (rep, files) in pool.rollouts(jobs):
+                for name, data in files.items():
+                    path = out / "rollouts" / TASK_NAMES[j] / name
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    path.write_bytes(data)
+                reports[TASK_NAMES[j]] = rep
+                bar.advance(tid)
+    rows = [reports[t] for t in TASK_NAMES]
+    lines = ["| task | success | source demo | reason |", "|---|---|---|---|"]
+    lines += [f"| {r['task']} | {'yes' if r.get('success') else 'no'} | {r.get('source', '-')} | "
+              f"{r.get('reason', '')} |" for r in rows]
+    wins = sum(bool(r.get("success")) for r in rows)
+    (out / "summary.md").write_text(
+        f"# tether quickstart\n\n{wins}/{len(rows)} warped rollouts succeeded "
+        f"({correspondence} correspondence, {num} demos per task).\n\n" + "\n".join(lines) + "\n")
+    (out / "summary.json").write_text(json.dumps(rows, indent=2, default=float))
+    Console().print("\n".join(lines), markup=False)
+    _say(f"done: {wins}/{len(rows)} rollouts succeeded; see {out}/summary.md, "
+         f"{out}/rollouts/<task>/ and {out}/demo_sheets/")
 
 
 if __name__ == "__main__":

@@ -16,6 +16,13 @@ Crash safety: an attempt is committed by appending its episode to the play datas
 JSON line to ``play_log.jsonl``; the episode's metadata carries the same record, so a kill between
 the two is repaired on restart. Counts, bandit, library and scene are rebuilt from the committed
 records, so a restarted run loses nothing committed and duplicates nothing.
+
+Two halves: an :class:`AttemptRunner` holds one world and everything that touches it (planner,
+policies, judge, detector, the reset) and turns an attempt index, its target and a view of the
+bandit into a finished attempt; a :class:`PlayDriver` holds what play shares (the settings check,
+the demo library, success counts, the bandit, the one dataset writer and the log) and commits.
+:class:`PlayLoop` is the two in one process, one attempt after another;
+``tether.play.parallel.ParallelPlayLoop`` drives runners in Ray actors, one world each.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ import time
 from collections import Counter
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -36,10 +43,10 @@ from tether.correspondence.registry import make_matcher
 from tether.data import EpisodeDataset
 from tether.episode import Episode
 from tether.errors import TetherError
-from tether.interfaces import EvaluatorError, JudgeContext, PlannerError, PlanReply, Verdict
+from tether.interfaces import EvaluatorError, Judge, JudgeContext, Planner, PlannerError, PlanReply, Verdict
 from tether.play.bandit import UCBBandit
 from tether.play.config import PlayConfig, check_or_save
-from tether.play.interventions import Resetter
+from tether.play.interventions import InterventionDetector, Resetter
 from tether.play.record import (
     LOG_NAME,
     ActStep,
@@ -84,6 +91,21 @@ class _Pending:
     episode: Episode | None
     verdict: Future[Verdict] | None
     judge_started: float
+    files: dict[str, bytes] = field(default_factory=dict)
+
+
+@dataclass
+class FinishedAttempt:
+    """An attempt with its verdict, ready to commit: what a world hands the driver."""
+
+    rec: AttemptRecord
+    episode: Episode | None
+    files: dict[str, bytes] = field(default_factory=dict)  # run-relative path -> bytes (saved views)
+
+
+def attempt_rng(seed: int, index: int) -> np.random.Generator:
+    """The randomness of attempt ``index``: target, bandit ties and resets draw from it in turn."""
+    return np.random.default_rng([seed, index, 17])
 
 
 def open_play_dataset(root: Path, observation: Observation, fps: float) -> EpisodeDataset:
@@ -98,8 +120,14 @@ def open_play_dataset(root: Path, observation: Observation, fps: float) -> Episo
     return EpisodeDataset.create(root, int(round(fps)), cams)
 
 
-class PlayLoop:
-    """Runs play in a world. Construct, then :meth:`run`; safe to kill and run again."""
+class AttemptRunner:
+    """One world's side of play: the stages of an attempt, from homing to the finished record.
+
+    The shared state of play (success counts, the bandit, the dataset) stays with the driver;
+    an attempt gets its target, its random stream, the bandit (live in one process, a copy in a
+    worker) and this world's earlier attempts as arguments. ``summaries`` and ``arms`` are the
+    demo library (shared with the driver in one process, a worker's own copy else).
+    """
 
     def __init__(
         self,
@@ -107,26 +135,24 @@ class PlayLoop:
         config: PlayConfig,
         *,
         reset: Resetter,
+        library: TaskLibrary,
+        summaries: dict[str, list[DemoSummary]],
+        arms: dict[str, dict[str, int]],
         truth: PlayTruth | None = None,
-        world_info: dict[str, Any] | None = None,
-        allow_changed: bool = False,
-        on_attempt: Callable[[AttemptRecord, PlayStats], None] | None = None,
+        world_id: int = 0,
         log: Callable[[str], None] | None = None,
     ) -> None:
-        self.t_start = time.perf_counter()
+        if config.demos is None:
+            raise TetherError("play needs --demos: a dataset with demos of every task of the library")
         self.cfg = config
         self.world = world
         self.truth = truth
         self.reset_scene = reset
-        self.out = Path(config.out)
-        self.on_attempt = on_attempt
+        self.library = library
+        self.summaries = summaries
+        self.arms = arms  # task -> arm id -> policy episode id
+        self.world_id = world_id
         self.log = log or (lambda _msg: None)
-        self.changed = check_or_save(config, world_info or {}, allow_changed=allow_changed)
-        if self.changed:
-            self.log(f"warning: resuming with changed settings: {'; '.join(self.changed)}")
-        self.library = TaskLibrary.from_toml(config.library) if config.library else TaskLibrary.default()
-        if config.demos is None:
-            raise TetherError("play needs --demos: a dataset with demos of every task of the library")
         self.demo_root = Path(config.demos)
         self._matcher: Matcher | None = None
         ctx = BuildContext(self.library, world, truth, self.matcher, dict(config.planner_options))
@@ -135,18 +161,18 @@ class PlayLoop:
                          if config.fallback_planner else None)
         self.judge = make_judge(config.evaluator, replace(ctx, options=dict(config.evaluator_options)))
         self.detector = make_detector(config.detector, replace(ctx, options={}))
-        self.bandit = UCBBandit()
-        self.stats = PlayStats()
-        self.success_counts: Counter[str] = Counter()
-        self.summaries: dict[str, list[DemoSummary]] = {}
-        self.arms: dict[str, dict[str, int]] = {}  # task -> arm id -> policy episode id
         self.policies: dict[str, TetherPolicy] = {}
-        self.records: list[AttemptRecord] = []
+        self._files: dict[str, bytes] = {}
         self._pool = ThreadPoolExecutor(max_workers=1)
-        self._last_commit = self.t_start
-        self._load_library()
-        self.play_ds = open_play_dataset(self.out / "play", world.observe(), world.control_hz)
-        self._resume()
+
+    def start(self, history: Sequence[AttemptRecord]) -> None:
+        """Set the scene up: as this world's last committed attempt left it, or a fresh one."""
+        last = history[-1].truth if history else None
+        if history:
+            if self.truth is not None and last is not None and last.scene is not None:
+                self.truth.restore(last.scene)
+        else:
+            self.reset_scene(np.random.default_rng([self.cfg.seed, self.world_id, 99]), "start of play")
 
     # --- set-up ------------------------------------------------------------------------------
 
@@ -157,18 +183,6 @@ class PlayLoop:
             self._matcher = make_matcher(self.cfg.correspondence, **kw)
         return self._matcher
 
-    def _load_library(self) -> None:
-        ds = EpisodeDataset.open(self.demo_root)
-        missing = [t for t in self.library.names if t not in ds.tasks]
-        if missing:
-            raise TetherError(f"{self.demo_root}: no demos for task(s) {', '.join(missing)}")
-        for task in self.library.names:
-            demos = load_summaries(ds, task, limit=self.cfg.demos_per_task)
-            if not demos:
-                raise TetherError(f"{self.demo_root}: no successful demos of task {task!r}")
-            self.summaries[task] = demos
-            self.arms[task] = {f"demo:{d.episode}": d.episode for d in demos}
-
     def _policy(self, task: str) -> TetherPolicy:
         if task not in self.policies:
             if not self.summaries.get(task):
@@ -178,59 +192,12 @@ class PlayLoop:
                                                feature_cache=FeatureCache(feature_cache_dir(self.demo_root)))
         return self.policies[task]
 
-    def _add_play_demo(self, rec: AttemptRecord) -> None:
-        task, idx = rec.task, rec.episode
-        if idx is None or task is None or task not in self.summaries:
-            return
-        pid = PLAY_EPISODE_OFFSET + int(idx)
-        if any(d.episode == pid for d in self.summaries[task]):
-            return
-        ep = self.play_ds.read(int(idx), load_frames=False)  # the whole video is not needed
-        try:
-            s = summarize_stored(self.play_ds, int(idx), ep, pid)
-        except TetherError:
-            return  # e.g. a rollout whose gripper never toggled cannot be a source demo
-        self.summaries[task].append(s)
-        self.arms[task][f"play:{idx}"] = pid
+    def add_demo(self, task: str, arm: str, pid: int, summary: DemoSummary) -> None:
+        """A play success joins the library (and the task's policy, if it was built)."""
+        self.summaries[task].append(summary)
+        self.arms[task][arm] = pid
         if task in self.policies:
-            self.policies[task].demos.append(s)
-
-    # --- resume ------------------------------------------------------------------------------
-
-    def _apply(self, rec: AttemptRecord) -> None:
-        """Fold one committed record into counts, bandit and library."""
-        self.records.append(rec)
-        self.stats.add(rec)
-        update_bandit(self.bandit, rec)
-        if rec.success and rec.task is not None:
-            self.success_counts[rec.task] += 1
-            # a success that left the scene needing a person (a fruit put in the bowl that then
-            # fell over) is not one to copy: as a source demo it would teach the same end
-            if self.cfg.add_successes and not rec.intervention:
-                self._add_play_demo(rec)
-
-    def _resume(self) -> None:
-        log_path = self.out / LOG_NAME
-        records = read_log(log_path)
-        logged = {r.attempt for r in records}
-        # episodes committed to the dataset whose log line was lost in a kill
-        for m in self.play_ds.episodes_meta():
-            raw = (m.get("metadata") or {}).get("play")
-            if raw and raw["attempt"] not in logged:
-                rec = replace(AttemptRecord.from_json(raw), episode=int(m["index"]))
-                append_log(log_path, rec)
-                records.append(rec)
-                logged.add(rec.attempt)
-        records.sort(key=lambda r: r.attempt)
-        for rec in records:
-            self._apply(rec)
-        if records:
-            self.log(f"resumed after {len(records)} attempts")
-            last = records[-1].truth
-            if self.truth is not None and last is not None and last.scene is not None:
-                self.truth.restore(last.scene)
-        else:
-            self.reset_scene(np.random.default_rng([self.cfg.seed, 0, 99]), "start of play")
+            self.policies[task].demos.append(summary)
 
     # --- the stages of one attempt -------------------------------------------------------------
 
@@ -265,8 +232,8 @@ class PlayLoop:
         except PlannerError as exc:
             return None, str(exc)[:_ERR]
 
-    def _candidates(self, policy: TetherPolicy, task: str, obs: Observation, rng: np.random.Generator
-                    ) -> tuple[list[str], dict[str, DemoDiagnostics]]:
+    def _candidates(self, policy: TetherPolicy, task: str, obs: Observation, rng: np.random.Generator,
+                    bandit: UCBBandit) -> tuple[list[str], dict[str, DemoDiagnostics]]:
         """The bandit's top k among the demos that fit this scene.
 
         An infeasible pick never wastes an attempt and a failing favourite cannot trap play in one
@@ -274,7 +241,7 @@ class PlayLoop:
         play's successes does not slow every decision.
         """
         arms = list(self.arms.get(task, {}))
-        ranked = self.bandit.select(task, arms, len(arms), rng)
+        ranked = bandit.select(task, arms, len(arms), rng)
         seen: dict[str, DemoDiagnostics] = {}
         feasible: list[str] = []
         for i in range(0, len(ranked), self.cfg.top_k):
@@ -292,13 +259,13 @@ class PlayLoop:
             raise NoFeasibleDemoError(f"no feasible demo ({why})", list(seen.values()))
         return feasible[: self.cfg.top_k], seen
 
-    def _act(self, index: int, obs: Observation, task: str, rng: np.random.Generator
+    def _act(self, index: int, obs: Observation, task: str, rng: np.random.Generator, bandit: UCBBandit
              ) -> tuple[ActStep, Plan | None, Episode | None]:
         policy = self._policy(task)
         base = ActStep(task, self.cfg.correspondence, policy.privileged)
         t0 = time.perf_counter()
         try:
-            candidates, seen = self._candidates(policy, task, obs, rng)
+            candidates, seen = self._candidates(policy, task, obs, rng, bandit)
             plan = policy.plan(obs, diagnostics=[seen[a] for a in candidates])
         except NoFeasibleDemoError as exc:
             views = self._save_views(index, obs) if self.cfg.save_infeasible_views else ()
@@ -332,22 +299,29 @@ class PlayLoop:
         return fut, started
 
     def _save_views(self, index: int, obs: Observation) -> tuple[str, ...]:
-        """The scene an infeasible attempt saw (no rollout records it otherwise)."""
+        """The scene an infeasible attempt saw (no rollout records it otherwise), as PNGs the
+        driver writes when it commits the attempt (a worker may run on another machine)."""
         import cv2
 
-        folder = self.out / "infeasible"
-        folder.mkdir(parents=True, exist_ok=True)
         names = []
         for cam, img in obs.images.items():
-            name = f"{index:06d}-{cam}.png"
-            cv2.imwrite(str(folder / name), np.ascontiguousarray(img[..., ::-1]))
-            names.append(f"infeasible/{name}")
+            name = f"infeasible/{index:06d}-{cam}.png"
+            ok, png = cv2.imencode(".png", np.ascontiguousarray(img[..., ::-1]))
+            if ok:
+                self._files[name] = png.tobytes()
+                names.append(name)
         return tuple(names)
 
-    def _attempt(self, index: int) -> _Pending:
+    def attempt(self, index: int, target: str, rng: np.random.Generator, bandit: UCBBandit,
+                recent: Sequence[AttemptRecord]) -> _Pending:
+        """Run attempt ``index`` towards ``target`` (its judge may still be working when it returns).
+
+        ``rng`` is the attempt's stream after the driver drew the target from it; ``recent`` are
+        this world's earlier attempts (the intervention detector looks back over them).
+        """
         started = time.time()
         timings: dict[str, float] = {}
-        rng = np.random.default_rng([self.cfg.seed, index, 17])
+        self._files = {}
 
         def timed(stage: str, t0: float) -> None:
             timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
@@ -358,7 +332,6 @@ class PlayLoop:
         t = time.perf_counter()
         before = self.world.observe()
         timed("observe", t)
-        target = sample_target(rng, self.success_counts, self.library.names, self.cfg.temperature)
         plan_step = self._plan(before, target)
         timings["plan"] = plan_step.seconds
         act: ActStep | None = None
@@ -369,7 +342,7 @@ class PlayLoop:
         truth_success: tuple[bool | None, str | None] = (None, None)
         after = before  # nothing moved unless the policy acted
         if plan_step.task is not None:
-            act, plan, episode = self._act(index, before, plan_step.task, rng)
+            act, plan, episode = self._act(index, before, plan_step.task, rng, bandit)
             timings["decide"] = act.decision_s
             timings["execute"] = act.execute_s
             if act.executed and plan is not None:
@@ -387,7 +360,7 @@ class PlayLoop:
         progress = bool(truth_success[0]) if self.detector.privileged else False
         if verdict is not None and verdict.done() and verdict.exception() is None:
             progress = progress or bool(verdict.result().success)
-        cause = self.detector.detect(after, self.records, progress)
+        cause = self.detector.detect(after, recent, progress)
         timed("detect", t)
         scene = self.truth.object_state() if self.truth is not None else None
         if cause is not None:
@@ -400,10 +373,11 @@ class PlayLoop:
         truth = (None if self.truth is None else
                  TruthStep(truth_success[0], truth_success[1], true_cause, scene))
         rec = AttemptRecord(index, plan_step, act, None, truth, self.detector.name, self.detector.privileged,
-                            intervention=cause, started=started, timings=timings)
-        return _Pending(rec, episode, verdict, judge_started)
+                            intervention=cause, started=started, timings=timings, world=self.world_id)
+        return _Pending(rec, episode, verdict, judge_started, self._files)
 
-    def _commit(self, p: _Pending) -> AttemptRecord:
+    def finish(self, p: _Pending) -> FinishedAttempt:
+        """Wait for the attempt's verdict (if its judge is still working) and put it in the record."""
         rec = p.rec
         timings = dict(rec.timings)
         judge_step = None
@@ -424,9 +398,141 @@ class PlayLoop:
             judge_step = replace(judge_step, wait_s=wait)
             timings["judge_wait"] = wait
         rec = replace(rec, judge=judge_step, timings=timings)
+        return FinishedAttempt(rec, p.episode, p.files)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True)
+
+
+class PlayDriver:
+    """What play shares across worlds: the settings check, the demo library, success counts
+    (target sampling), the UCB bandit, the one dataset writer and the log, and resume.
+
+    It commits finished attempts in the order they arrive; counts, bandit and library are
+    rebuilt from the committed records in that order on restart.
+    """
+
+    play_ds: EpisodeDataset  # opened by the subclass, once it knows the world's cameras
+
+    def __init__(
+        self,
+        config: PlayConfig,
+        *,
+        world_info: dict[str, Any] | None = None,
+        allow_changed: bool = False,
+        on_attempt: Callable[[AttemptRecord, PlayStats], None] | None = None,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
+        self.t_start = time.perf_counter()
+        self.cfg = config
+        self.out = Path(config.out)
+        self.on_attempt = on_attempt
+        self.log = log or (lambda _msg: None)
+        self.changed = check_or_save(config, world_info or {}, allow_changed=allow_changed)
+        if self.changed:
+            self.log(f"warning: resuming with changed settings: {'; '.join(self.changed)}")
+        self.library = TaskLibrary.from_toml(config.library) if config.library else TaskLibrary.default()
+        if config.demos is None:
+            raise TetherError("play needs --demos: a dataset with demos of every task of the library")
+        self.demo_root = Path(config.demos)
+        self.bandit = UCBBandit()
+        self.stats = PlayStats()
+        self.success_counts: Counter[str] = Counter()
+        self.summaries: dict[str, list[DemoSummary]] = {}
+        self.arms: dict[str, dict[str, int]] = {}  # task -> arm id -> policy episode id
+        self.records: list[AttemptRecord] = []  # in commit order
+        self._last_commit = self.t_start
+        self._load_library()
+
+    def _load_library(self) -> None:
+        ds = EpisodeDataset.open(self.demo_root)
+        missing = [t for t in self.library.names if t not in ds.tasks]
+        if missing:
+            raise TetherError(f"{self.demo_root}: no demos for task(s) {', '.join(missing)}")
+        for task in self.library.names:
+            demos = load_summaries(ds, task, limit=self.cfg.demos_per_task)
+            if not demos:
+                raise TetherError(f"{self.demo_root}: no successful demos of task {task!r}")
+            self.summaries[task] = demos
+            self.arms[task] = {f"demo:{d.episode}": d.episode for d in demos}
+
+    def _add_play_demo(self, rec: AttemptRecord) -> None:
+        task, idx = rec.task, rec.episode
+        if idx is None or task is None or task not in self.summaries:
+            return
+        pid = PLAY_EPISODE_OFFSET + int(idx)
+        if any(d.episode == pid for d in self.summaries[task]):
+            return
+        ep = self.play_ds.read(int(idx), load_frames=False)  # the whole video is not needed
+        try:
+            s = summarize_stored(self.play_ds, int(idx), ep, pid)
+        except TetherError:
+            return  # e.g. a rollout whose gripper never toggled cannot be a source demo
+        self._add_demo(task, f"play:{idx}", pid, s)
+
+    def _add_demo(self, task: str, arm: str, pid: int, summary: DemoSummary) -> None:
+        self.summaries[task].append(summary)
+        self.arms[task][arm] = pid
+
+    # --- resume ------------------------------------------------------------------------------
+
+    def _apply(self, rec: AttemptRecord) -> None:
+        """Fold one committed record into counts, bandit and library."""
+        self.records.append(rec)
+        self.stats.add(rec)
+        update_bandit(self.bandit, rec)
+        if rec.success and rec.task is not None:
+            self.success_counts[rec.task] += 1
+            # a success that left the scene needing a person (a fruit put in the bowl that then
+            # fell over) is not one to copy: as a source demo it would teach the same end
+            if self.cfg.add_successes and not rec.intervention:
+                self._add_play_demo(rec)
+
+    def _resume(self) -> None:
+        """Fold the committed records back in, in commit order (the play dataset must be open)."""
+        log_path = self.out / LOG_NAME
+        records = read_log(log_path)
+        logged = {r.attempt for r in records}
+        # episodes committed to the dataset whose log line was lost in a kill (only ever the last
+        # attempt committed, so appending it keeps the commit order)
+        for m in self.play_ds.episodes_meta():
+            raw = (m.get("metadata") or {}).get("play")
+            if raw and raw["attempt"] not in logged:
+                rec = replace(AttemptRecord.from_json(raw), episode=int(m["index"]))
+                append_log(log_path, rec)
+                records.append(rec)
+                logged.add(rec.attempt)
+        for rec in records:
+            self._apply(rec)
+        if records:
+            self.log(f"resumed after {len(records)} attempts")
+
+    def history(self, world_id: int) -> list[AttemptRecord]:
+        """The committed attempts of one world, in order (what its intervention detector sees)."""
+        return [r for r in self.records if r.world == world_id]
+
+    def todo(self, total: int) -> list[int]:
+        """The attempt indices below ``total`` not committed yet, lowest first: after a kill with
+        several worlds the committed ones may have gaps, and those are run first."""
+        done = {r.attempt for r in self.records}
+        return [i for i in range(total) if i not in done]
+
+    def _target(self, index: int) -> tuple[str, np.random.Generator]:
+        """Attempt ``index``'s target, drawn from the success counts as they are now, and its
+        random stream (which the world goes on drawing from)."""
+        rng = attempt_rng(self.cfg.seed, index)
+        return sample_target(rng, self.success_counts, self.library.names, self.cfg.temperature), rng
+
+    def _commit(self, f: FinishedAttempt) -> AttemptRecord:
+        """Store the attempt (its files, episode, then its log line), then fold it into the state."""
+        rec = f.rec
         t = time.perf_counter()
-        if p.episode is not None:
-            ep = p.episode
+        for name, data in f.files.items():
+            path = self.out / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(data)
+        if f.episode is not None:
+            ep = f.episode
             ep.success = rec.verdict  # None: unjudged, neither a success nor a failure
             ep.metadata["play"] = rec.to_json()
             rec = replace(rec, episode=self.play_ds.append(ep))
@@ -440,29 +546,99 @@ class PlayLoop:
             self.on_attempt(rec, self.stats)
         return rec
 
+
+class PlayLoop(PlayDriver):
+    """Runs play in one world, one attempt after another. Construct, then :meth:`run`; safe to kill
+    and run again. An asynchronous judge (a VLM) works on one attempt while the next one runs."""
+
+    def __init__(
+        self,
+        world: World,
+        config: PlayConfig,
+        *,
+        reset: Resetter,
+        truth: PlayTruth | None = None,
+        world_info: dict[str, Any] | None = None,
+        allow_changed: bool = False,
+        on_attempt: Callable[[AttemptRecord, PlayStats], None] | None = None,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
+        super().__init__(config, world_info=world_info, allow_changed=allow_changed, on_attempt=on_attempt,
+                         log=log)
+        self.runner = AttemptRunner(world, config, reset=reset, library=self.library,
+                                    summaries=self.summaries, arms=self.arms, truth=truth, log=self.log)
+        self.play_ds = open_play_dataset(self.out / "play", world.observe(), world.control_hz)
+        self._resume()
+        self.runner.start(self.history(0))
+
+    # the world's components, as attributes of the loop (tests and the CLI swap and read them)
+    world = property(lambda self: self.runner.world)
+    truth = property(lambda self: self.runner.truth)
+    policies = property(lambda self: self.runner.policies)
+
+    @property
+    def planner(self) -> Planner:
+        return self.runner.planner
+
+    @planner.setter
+    def planner(self, planner: Planner) -> None:
+        self.runner.planner = planner
+
+    @property
+    def judge(self) -> Judge:
+        return self.runner.judge
+
+    @judge.setter
+    def judge(self, judge: Judge) -> None:
+        self.runner.judge = judge
+
+    @property
+    def detector(self) -> InterventionDetector:
+        return self.runner.detector
+
+    @detector.setter
+    def detector(self, detector: InterventionDetector) -> None:
+        self.runner.detector = detector
+
+    @property
+    def components(self) -> dict[str, str]:
+        """The names of the planner, judge and detector that run (for summaries)."""
+        return {"planner": self.planner.name, "evaluator": self.judge.name, "detector": self.detector.name}
+
+    def matcher(self) -> Matcher:
+        return self.runner.matcher()
+
+    def _add_demo(self, task: str, arm: str, pid: int, summary: DemoSummary) -> None:
+        self.runner.add_demo(task, arm, pid, summary)  # the runner shares the library's dicts
+
+    def _attempt(self, index: int) -> _Pending:
+        target, rng = self._target(index)
+        return self.runner.attempt(index, target, rng, self.bandit, self.history(0))
+
     # --- the run ------------------------------------------------------------------------------
 
     def run(self, attempts: int | None = None) -> PlayStats:
         """Play until ``attempts`` (the config's by default) are committed in total."""
         total = attempts if attempts is not None else self.cfg.attempts
+        todo = iter(self.todo(total))
         pending: _Pending | None = None
         try:
             while self.stats.attempts + (pending is not None) < total:
-                nxt = self._attempt(len(self.records) + (pending is not None))
+                nxt = self._attempt(next(todo))
                 if pending is not None:
-                    self._commit(pending)
+                    self._commit(self.runner.finish(pending))
                 pending = nxt
                 if pending.verdict is None or pending.verdict.done():
-                    self._commit(pending)
+                    self._commit(self.runner.finish(pending))
                     pending = None
             if pending is not None:
-                self._commit(pending)
+                self._commit(self.runner.finish(pending))
         finally:
-            self._pool.shutdown(wait=True)
+            self.runner.close()
         return self.stats
 
     def close(self) -> None:
-        self._pool.shutdown(wait=False)
+        self.runner._pool.shutdown(wait=False)
 
 
 def update_bandit(bandit: UCBBandit, rec: AttemptRecord) -> None:

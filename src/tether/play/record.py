@@ -101,6 +101,7 @@ class AttemptRecord:
     started: float = 0.0  # unix time the attempt started
     wall_s: float = 0.0  # wall-clock since the previous commit (or the start of the run)
     timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
+    world: int = 0  # which world ran it (tether play --workers N runs worlds 0..N-1)
     schema: int = SCHEMA
 
     # --- conveniences the loop, the bandit and the report share ---------------------------------
@@ -153,6 +154,7 @@ class AttemptRecord:
             started=float(d.get("started", 0.0)),
             wall_s=float(d.get("wall_s", 0.0)),
             timings={k: float(v) for k, v in (d.get("timings") or {}).items()},
+            world=int(d.get("world", 0)),
         )
 
 

@@ -10,16 +10,18 @@ from __future__ import annotations
 
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from tether.correspondence.base import Matcher
 from tether.correspondence.feature_cache import FeatureCache
 from tether.correspondence.registry import make_matcher as make_backend
+from tether.data import EpisodeDataset
+from tether.episode import Episode
 from tether.errors import TetherError
 from tether.policies import (
     NEEDS_MATCHER,
@@ -35,6 +37,9 @@ from tether.sim.world import SimWorld
 from tether.summary import feature_cache_dir, load_summaries
 from tether.tasks import TaskLibrary
 from tether.world import Recording
+
+if TYPE_CHECKING:
+    from tether.sim.workers import SimWorkers
 
 # the best non-oracle backend in benchmarks/policy_table.py (see the README)
 DEFAULT_CORRESPONDENCE = "sift"
@@ -111,6 +116,73 @@ def _warn_if_other_world(demos: str | Path, cfg: SceneConfig) -> None:
         warnings.warn(f"{why}; warped plans may miss", stacklevel=3)
 
 
+@dataclass(frozen=True)
+class EvalCell:
+    """What one evaluation runs its trials with (a cell of the policy table): a Ray worker builds
+    the same world and policy from it as the sequential run does."""
+
+    task: str
+    demos: str
+    policy: str = "tether"
+    correspondence: str = DEFAULT_CORRESPONDENCE
+    num_demos: int = 10
+    variant: str | None = None
+    config: SceneConfig | None = None
+    matcher_kwargs: tuple[tuple[str, Any], ...] = ()
+    cross_view: str | None = None
+    record: bool = False  # trials come back with their episodes
+
+
+class TrialRunner:
+    """One world and one policy for a cell; runs any of its seeded trials.
+
+    A trial depends on its seed and index only (the scene is laid out afresh, the arm reset), so
+    trials may run in any order, in any process, and give the same results.
+    """
+
+    def __init__(self, cell: EvalCell) -> None:
+        self.cell = cell
+        summaries = load_summaries(cell.demos, cell.task, limit=cell.num_demos)
+        if not summaries:
+            raise TetherError(f"{cell.demos}: no successful demos of task {cell.task!r}")
+        self.num_demos = len(summaries)
+        self.world = SimWorld(cell.config or load_config(), variant=cell.variant)
+        pconf = PolicyConfig.for_world(self.world, task_spec(cell.task))
+        needs_matcher = cell.policy in NEEDS_MATCHER
+        matcher = (make_matcher(cell.correspondence, self.world, **dict(cell.matcher_kwargs))
+                   if needs_matcher else None)
+        xview = make_matcher(cell.cross_view, self.world) if cell.cross_view and needs_matcher else None
+        cache = FeatureCache(feature_cache_dir(cell.demos))
+        self.policy: Policy = make_policy(cell.policy, summaries, matcher=matcher, config=pconf,
+                                          cross_view=xview, feature_cache=cache, truth=self.world.truth)
+
+    def run(self, seed: int, trial: int) -> tuple[TrialResult, Episode | None]:
+        """Trial ``trial`` of seed ``seed``: its result, and its episode when the cell records."""
+        world, task = self.world, self.cell.task
+        world.truth.reset_scene(trial_rng(seed, trial), task)
+        obs = world.observe()
+        t0 = time.perf_counter()
+        try:
+            plan = self.policy.plan(obs)
+        except NoFeasibleDemoError as exc:
+            return TrialResult(trial, False, True, str(exc), None, time.perf_counter() - t0), None
+        decision = time.perf_counter() - t0
+        meta = {"source": self.cell.policy, "source_episode": plan.source, "trial": trial, "seed": seed}
+        rec = Recording(task, instruction(task, world), meta) if self.cell.record else None
+        out = world.execute(plan.actions, record=rec)
+        if out.aborted:
+            ok, reason = False, f"aborted: {out.reason}"
+        else:
+            o = world.truth.evaluate(task, obs.frame_id)
+            ok, reason = o.success, o.reason
+        if out.episode is not None:
+            out.episode.success = ok
+        return TrialResult(trial, ok, False, reason, plan.source, decision, plan.timings), out.episode
+
+    def close(self) -> None:
+        self.world.close()
+
+
 def evaluate_policy(
     task: str,
     demos: str | Path,
@@ -126,61 +198,64 @@ def evaluate_policy(
     progress: Callable[[TrialResult], None] | None = None,
     matcher_kwargs: dict[str, Any] | None = None,
     cross_view: str | None = None,
+    workers: SimWorkers | None = None,
 ) -> EvalResult:
-    """Run ``trials`` seeded rollouts of a policy and count successes from the predicates."""
+    """Run ``trials`` seeded rollouts of a policy and count successes from the predicates.
+
+    With ``workers`` (a pool of Ray actors, :class:`tether.sim.workers.SimWorkers`) the trials are
+    spread over them; each trial keeps its seed, so the results are the sequential run's (the
+    decision times aside). ``progress`` then sees trials in the order they finish.
+    """
     get_task(task)
-    summaries = load_summaries(demos, task, limit=num_demos)
-    if not summaries:
-        raise TetherError(f"{demos}: no successful demos of task {task!r}")
     cfg = config or load_config()
     _warn_if_other_world(demos, cfg)
-    world = SimWorld(cfg, variant=variant)
-    pconf = PolicyConfig.for_world(world, task_spec(task))
-    needs_matcher = policy in NEEDS_MATCHER
-    matcher = make_matcher(correspondence, world, **(matcher_kwargs or {})) if needs_matcher else None
-    xview = make_matcher(cross_view, world) if cross_view and needs_matcher else None
-    runner: Policy = make_policy(policy, summaries, matcher=matcher, config=pconf, cross_view=xview,
-                                 feature_cache=FeatureCache(feature_cache_dir(demos)), truth=world.truth)
+    cell = EvalCell(task, str(demos), policy, correspondence, num_demos, variant, cfg,
+                    tuple(sorted((matcher_kwargs or {}).items())), cross_view, record_dir is not None)
     ds_out = None
     if record_dir is not None:
         from tether.sim.demos import open_or_create
 
-        ds_out = open_or_create(record_dir, world)
-    result = EvalResult(task, policy, correspondence if needs_matcher else "none", len(summaries),
-                        variant or "default", trials, 0, 0, 0.0)
-    try:
-        for trial in range(trials):
-            world.truth.reset_scene(trial_rng(seed, trial), task)
-            obs = world.observe()
-            t0 = time.perf_counter()
-            try:
-                plan = runner.plan(obs)
-            except NoFeasibleDemoError as exc:
-                r = TrialResult(trial, False, True, str(exc), None, time.perf_counter() - t0)
-            else:
-                decision = time.perf_counter() - t0
-                meta = {"source": policy, "source_episode": plan.source, "trial": trial, "seed": seed}
-                rec = Recording(task, instruction(task, world), meta) if ds_out is not None else None
-                out = world.execute(plan.actions, record=rec)
-                if out.aborted:
-                    ok, reason = False, f"aborted: {out.reason}"
-                else:
-                    o = world.truth.evaluate(task, obs.frame_id)
-                    ok, reason = o.success, o.reason
-                if ds_out is not None and out.episode is not None:
-                    out.episode.success = ok
-                    ds_out.append(out.episode)
-                r = TrialResult(trial, ok, False, reason, plan.source, decision, plan.timings)
-            result.results.append(r)
-            result.successes += int(r.success)
-            result.infeasible += int(r.infeasible)
-            if progress is not None:
-                progress(r)
-    finally:
-        world.close()
+        ds_out = open_or_create(record_dir, cfg)
+    if workers is None:
+        runner = TrialRunner(cell)
+        try:
+            results = _run_trials(lambda: ((t, runner.run(seed, t)) for t in range(trials)), ds_out, progress)
+        finally:
+            runner.close()
+        used = runner.num_demos
+    else:
+        used = len(load_summaries(demos, task, limit=num_demos))
+        if not used:
+            raise TetherError(f"{demos}: no successful demos of task {task!r}")
+        results = _run_trials(lambda: workers.trials(cell, seed, trials), ds_out, progress)
+    result = EvalResult(task, policy, correspondence if policy in NEEDS_MATCHER else "none", used,
+                        variant or "default", trials, 0, 0, 0.0, results)
+    result.successes = sum(int(r.success) for r in results)
+    result.infeasible = sum(int(r.infeasible) for r in results)
     times = [r.decision_s for r in result.results if not r.infeasible] or [0.0]
     result.mean_decision_s = float(np.mean(times))
     return result
+
+
+def _run_trials(
+    run: Callable[[], Iterable[tuple[int, tuple[TrialResult, Episode | None]]]],
+    ds_out: EpisodeDataset | None,
+    progress: Callable[[TrialResult], None] | None,
+) -> list[TrialResult]:
+    """Collect trials as they finish; store their episodes in trial order (one writer)."""
+    done: dict[int, tuple[TrialResult, Episode | None]] = {}
+    stored = 0
+    for trial, (r, ep) in run():
+        done[trial] = (r, ep)
+        if progress is not None:
+            progress(r)
+        while stored in done:  # the next trial in order is in: store it and let its frames go
+            r_s, ep_s = done[stored]
+            if ds_out is not None and ep_s is not None:
+                ds_out.append(ep_s)
+            done[stored] = (r_s, None)
+            stored += 1
+    return [done[t][0] for t in sorted(done)]
 
 
 def latency_split(result: EvalResult) -> dict[str, float]:

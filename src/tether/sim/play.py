@@ -13,8 +13,9 @@ All of them read ``SimWorld.truth`` and say so (``privileged = True``).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,6 +24,7 @@ from tether.interfaces import JudgeContext, Verdict
 from tether.play.config import PlayConfig
 from tether.play.interventions import no_progress
 from tether.play.loop import PlayLoop
+from tether.play.parallel import WorldParts
 from tether.play.planners import SearchPlanner
 from tether.play.record import AttemptRecord
 from tether.play.registry import DETECTORS, JUDGES, PLANNERS, BuildContext
@@ -30,6 +32,10 @@ from tether.sim.config import SceneConfig
 from tether.sim.truth import SimTruth
 from tether.tasks import TaskLibrary
 from tether.world import Observation
+
+if TYPE_CHECKING:
+    from tether.play.parallel import ParallelPlayLoop
+    from tether.sim.workers import SimWorkers
 
 
 class SimJudge:
@@ -109,10 +115,11 @@ DETECTORS.register("sim", lambda ctx: SimInterventionDetector(ctx.require_truth(
                                                               ctx.library))
 
 
-def record_play_demos(config: PlayConfig, scene: SceneConfig, log: Callable[[str], None]) -> Path:
+def record_play_demos(config: PlayConfig, scene: SceneConfig, log: Callable[[str], None],
+                      workers: SimWorkers | None = None) -> Path:
     """Demos of every library task for play: ``config.demos`` checked, or scripted ones recorded
-    under ``<out>/demos`` (topped up to ``demos_per_task``)."""
-    from tether.sim.demos import ensure_demos, scene_mismatch, successful_demos
+    under ``<out>/demos`` (topped up to ``demos_per_task``; on ``workers`` when given)."""
+    from tether.sim.demos import ensure_demos, ensure_demos_of, scene_mismatch, successful_demos
 
     library = TaskLibrary.from_toml(config.library) if config.library else TaskLibrary.default()
     if config.demos is not None:
@@ -120,22 +127,62 @@ def record_play_demos(config: PlayConfig, scene: SceneConfig, log: Callable[[str
             log(f"warning: {why}; their warped plans may miss")
         return Path(config.demos)
     root = Path(config.out) / "demos"
-    for i, task in enumerate(library.names):
-        if successful_demos(root, task) < config.demos_per_task:
+    seeds = [(task, config.seed * 1000 + i * 100) for i, task in enumerate(library.names)]
+    missing = [task for task, _ in seeds if successful_demos(root, task) < config.demos_per_task]
+    if workers is not None and missing:
+        log(f"recording demos of {', '.join(missing)} on {len(workers)} workers")
+        ensure_demos_of(seeds, config.demos_per_task, root, workers=workers, config=scene)
+        return root
+    for task, seed in seeds:
+        if task in missing:
             log(f"recording demos of {task}")
-        ensure_demos(task, config.demos_per_task, config.seed * 1000 + i * 100, root, config=scene)
+        ensure_demos(task, config.demos_per_task, seed, root, config=scene)
     return root
+
+
+@dataclass(frozen=True)
+class SimPlayWorlds:
+    """Builds a simulated play world with its reset and truth (sent to each Ray worker)."""
+
+    scene: SceneConfig
+    variant: str | None = None
+    library: Path | None = None
+
+    def __call__(self) -> WorldParts:
+        from tether.sim.world import SimWorld
+
+        world = SimWorld(self.scene, variant=self.variant)
+        library = TaskLibrary.from_toml(self.library) if self.library else TaskLibrary.default()
+        return WorldParts(world, SimReset(world.truth, library), world.truth, world_info(world.truth))
 
 
 def sim_play_loop(config: PlayConfig, scene: SceneConfig | None = None, *, variant: str | None = None,
                   allow_changed: bool = False, on_attempt: Callable[..., None] | None = None,
-                  log: Callable[[str], None] | None = None) -> PlayLoop:
-    """Play in the simulated world: the world, its demos, the person's reset, the truth as scorer."""
+                  log: Callable[[str], None] | None = None, workers: int = 1,
+                  address: str | None = None) -> PlayLoop | ParallelPlayLoop:
+    """Play in the simulated world: the world, its demos, the person's reset, the truth as scorer.
+
+    With ``workers`` > 1 (or a Ray ``address``), that many worlds play on Ray workers into the
+    one dataset (:class:`~tether.play.parallel.ParallelPlayLoop`); missing demos are recorded on
+    them too.
+    """
     from tether.sim.config import load_config
     from tether.sim.world import SimWorld
 
     scene = scene or load_config()
     say = log or (lambda _m: None)
+    if workers > 1 or address is not None:
+        from tether.play.parallel import ParallelPlayLoop
+        from tether.sim.workers import SimWorkers
+
+        if config.demos is None:
+            with SimWorkers(workers, address) as pool:
+                demos = record_play_demos(config, scene, say, pool)
+        else:
+            demos = record_play_demos(config, scene, say)
+        config = replace(config, demos=demos)
+        return ParallelPlayLoop(SimPlayWorlds(scene, variant, config.library), config, workers=workers,
+                                address=address, allow_changed=allow_changed, on_attempt=on_attempt, log=log)
     demos = record_play_demos(config, scene, say)
     config = replace(config, demos=demos)
     world = SimWorld(scene, variant=variant)
