@@ -2,6 +2,7 @@
 
     python benchmarks/play.py --out runs/bench/play_s0 --attempts 500 --seed 0 [--demos DIR]
         [--planner symbolic --evaluator sim --detector sim] [--results benchmarks/results/play_x]
+        [--workers N [--address auto|ray://HOST:10001]]
 
 Resumable: rerunning with the same --out continues the same run (its settings must match).
 What play counts as a success is the judge's verdict; the simulator's predicates score every
@@ -20,6 +21,7 @@ import time
 from pathlib import Path
 
 from tether.play.config import PlayConfig
+from tether.play.loop import PlayLoop
 from tether.play.record import LOG_NAME
 from tether.play.report import write_report
 from tether.sim.play import sim_play_loop
@@ -38,6 +40,8 @@ def main() -> None:
     ap.add_argument("--evaluator", default=d.evaluator)
     ap.add_argument("--detector", default=d.detector)
     ap.add_argument("--results", type=Path, default=None, help="copy report + raw log here")
+    ap.add_argument("--workers", type=int, default=1, help="worlds at once on Ray (1: this process)")
+    ap.add_argument("--address", default=None, help="Ray cluster: auto or ray://HOST:10001")
     args = ap.parse_args()
     fallback = None if args.fallback_planner in (None, "none") else args.fallback_planner
     cfg = PlayConfig(out=args.out, attempts=args.attempts, seed=args.seed, demos=args.demos,
@@ -50,12 +54,14 @@ def main() -> None:
         print(f"{s.attempts:4d} {r.task or '-':24s} {'ok ' if r.success else 'no '}{true} "
               f"{s.success_rate:.2f} {s.attempts_per_hour:.0f}/h {r.intervention or ''}", flush=True)
 
-    loop = sim_play_loop(cfg, on_attempt=show, log=lambda m: print(m, flush=True))
+    loop = sim_play_loop(cfg, on_attempt=show, log=lambda m: print(m, flush=True), workers=args.workers,
+                         address=args.address)
     try:
         loop.run()
     finally:
         loop.close()
-        loop.world.close()
+        if isinstance(loop, PlayLoop):
+            loop.world.close()
     rep = write_report(args.out)
     n = rep["attempts"]
     lo, hi = rep["success_ci95"]
@@ -77,7 +83,8 @@ def main() -> None:
         print(f"| s per attempt: {stage} | {s:.2f} |")
     path = args.out / "play_benchmark.json"
     session = time.perf_counter() - t0
-    path.write_text(json.dumps({**rep, "settings": cfg.to_json(), "wall_s_this_session": session},
+    path.write_text(json.dumps({**rep, "settings": cfg.to_json(), "workers": args.workers,
+                                "wall_s_this_session": session},
                                indent=2, default=float))
     print(f"\nwrote {path}")
     if args.results is not None:

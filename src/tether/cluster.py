@@ -19,7 +19,9 @@ from tether.errors import TetherError
 
 # what a worker process needs from the driver's environment (headless rendering)
 _ENV_VARS = ("MUJOCO_GL", "PYOPENGL_PLATFORM", "EGL_DEVICE_ID")
-LOCAL_OBJECT_STORE_BYTES = 2 * 1024**3  # episodes in flight, a few hundred MB each at most
+# a local object store sized for the episodes in flight: a rollout travels as raw frames (about
+# 200 MB for 99 frames of the default three cameras) until the driver encodes it
+OBJECT_STORE_BYTES_PER_WORKER = 512 * 1024**2
 
 
 class WorkersError(TetherError):
@@ -44,7 +46,8 @@ def connect(address: str | None = None, *, workers: int = 1) -> None:
         if address is None:
             # a new local instance (never another process's): its workers inherit this environment
             ray.init(address="local", num_cpus=max(os.cpu_count() or 1, workers), include_dashboard=False,
-                     object_store_memory=LOCAL_OBJECT_STORE_BYTES, configure_logging=False)
+                     object_store_memory=max(2, workers) * OBJECT_STORE_BYTES_PER_WORKER,
+                     configure_logging=False)
         else:
             ray.init(address=address, runtime_env={"env_vars": env} if env else None,
                      configure_logging=False)
