@@ -53,19 +53,19 @@ def busy_note(before: dict[str, Any], after: dict[str, Any]) -> str | None:
     return None
 
 
-def record_demos_for(root: Path, pool: SimWorkers | None) -> None:
+def record_demos_for(root: Path, pool: SimWorkers | None, num: int) -> None:
     seeds = [(t, 1000 * 0 + 100 * i) for i, t in enumerate(TASK_NAMES)]  # record_play_demos' seeds
     if pool is not None:
-        ensure_demos_of(seeds, 10, root, workers=pool)
+        ensure_demos_of(seeds, num, root, workers=pool)
     else:
         for task, seed in seeds:
-            ensure_demos(task, 10, seed, root)
+            ensure_demos(task, num, seed, root)
 
 
-def part_play(out: Path, demos: Path, workers: int, attempts: int) -> dict[str, Any]:
+def part_play(out: Path, demos: Path, workers: int, attempts: int, num: int) -> dict[str, Any]:
     run = out / f"play_w{workers}"
     shutil.rmtree(run, ignore_errors=True)
-    cfg = PlayConfig(out=run, attempts=attempts, seed=0, demos=demos)
+    cfg = PlayConfig(out=run, attempts=attempts, seed=0, demos=demos, demos_per_task=num)
     cpu0, t0 = cpu_seconds(), time.perf_counter()
     loop = sim_play_loop(cfg, workers=workers)
     t_ready = time.perf_counter()
@@ -97,14 +97,14 @@ def part_play(out: Path, demos: Path, workers: int, attempts: int) -> dict[str, 
     }
 
 
-def part_table(out: Path, demos: Path, workers: int, trials: int) -> dict[str, Any]:
+def part_table(out: Path, demos: Path, workers: int, trials: int, num: int) -> dict[str, Any]:
     pool = sim_workers(workers)
     cpu0, t0 = cpu_seconds(), time.perf_counter()
     w0 = pool.pool.call_all("usage") if pool is not None else []
     cells = []
     try:
         for task in TASK_NAMES:
-            res = evaluate_policy(task, demos, trials=trials, seed=0, correspondence="sift", num_demos=10,
+            res = evaluate_policy(task, demos, trials=trials, seed=0, correspondence="sift", num_demos=num,
                                   workers=pool)
             cells.append({"task": task, "successes": res.successes, "trials": res.trials,
                           "results": [(r.trial, r.success, r.source, r.reason) for r in res.results]})
@@ -120,14 +120,14 @@ def part_table(out: Path, demos: Path, workers: int, trials: int) -> dict[str, A
             "worker_cpu_s_per_trial": sum(b - a for a, b in zip(w0, w1, strict=True)) / n}
 
 
-def part_make_run(out: Path, workers: int) -> dict[str, Any]:
+def part_make_run(out: Path, workers: int, num: int, attempts: int) -> dict[str, Any]:
     run = out / f"make_run_w{workers}"
     shutil.rmtree(run, ignore_errors=True)
     cli = [sys.executable, "-m", "tether.cli"]
     steps = {
-        "quickstart": [*cli, "quickstart", "--out", str(run), "--num", "10", "--workers", str(workers)],
-        "play": [*cli, "play", "--out", str(run / "play"), "--demos", str(run / "demos"), "--attempts", "30",
-                 "--workers", str(workers)],
+        "quickstart": [*cli, "quickstart", "--out", str(run), "--num", str(num), "--workers", str(workers)],
+        "play": [*cli, "play", "--out", str(run / "play"), "--demos", str(run / "demos"), "--attempts",
+                 str(attempts), "--workers", str(workers)],
     }
     times = {}
     for name, cmd in steps.items():
@@ -173,39 +173,50 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--results", type=Path, default=Path("benchmarks/results/scale"))
     ap.add_argument("--force", action="store_true", help="redo parts already measured")
+    ap.add_argument("--quick", action="store_true",
+                    help="a smoke test: 2 demos per task, 4 attempts, 2 trials, make run with 2 demos and "
+                    "4 attempts (results under runs/, not benchmarks/)")
     args = ap.parse_args()
+    num, make_attempts = 10, 30  # what make run uses
+    if args.quick:
+        num, make_attempts, args.attempts, args.trials = 2, 4, 4, 2
+        if args.results == Path("benchmarks/results/scale"):
+            args.results = args.out / "results"
     counts = [int(x) for x in args.workers.split(",")]
     parts = args.parts.split(",")
     args.out.mkdir(parents=True, exist_ok=True)
     args.results.mkdir(parents=True, exist_ok=True)
     path = args.results / "scale.json"
     res: dict[str, Any] = json.loads(path.read_text()) if path.exists() and not args.force else {}
+    res["settings"] = {"attempts": args.attempts, "trials": args.trials, "demos_per_task": num,
+                       "make_run": {"num": num, "attempts": make_attempts}, "quick": args.quick}
     demos = args.out / "demos"
     if {"play", "table"} & set(parts):
         pool = sim_workers(max(counts))
         try:
-            record_demos_for(demos, pool)  # not timed
+            record_demos_for(demos, pool, num)  # not timed
         finally:
             if pool is not None:
                 pool.close()
     for part in parts:
         for n in counts:
             key = str(n)
-            if key in res.get(part, {}):
-                print(f"{part} with {n} workers: done before, skipped", flush=True)
+            if res.get(part, {}).get(key, {}).get("settings") == res["settings"]:
+                print(f"{part} with {n} workers: done before with these settings, skipped", flush=True)
                 continue
             print(f"{part} with {n} workers ...", flush=True)
             before = machine()
             if part == "play":
-                r = part_play(args.out, demos, n, args.attempts)
+                r = part_play(args.out, demos, n, args.attempts, num)
             elif part == "table":
-                r = part_table(args.out, demos, n, args.trials)
+                r = part_table(args.out, demos, n, args.trials, num)
             elif part == "make-run":
-                r = part_make_run(args.out, n)
+                r = part_make_run(args.out, n, num, make_attempts)
             else:
                 raise SystemExit(f"unknown part {part!r}; parts are play, table, make-run")
             after = machine()
-            r.update(machine_before=before, machine_after=after, busy=busy_note(before, after))
+            r.update(machine_before=before, machine_after=after, busy=busy_note(before, after),
+                     settings=res["settings"])
             res.setdefault(part, {})[key] = r
             res["projection_16_cores"] = projection(res.get("play", {}))
             path.write_text(json.dumps(res, indent=2, default=float))

@@ -29,22 +29,16 @@ effects = { fruit = "bowl" }
 instruction = "pick up the pineapple from the bowl and place it on the table"
 preconditions = { fruit = "bowl", container = "table" }
 effects = { fruit = "table" }
+
+[tasks.bowl-table-shelf]
+instruction = "pick up the bowl from the table and place it on the shelf"
+preconditions = { container = "table" }
+effects = { container = "shelf" }
+requires_empty_container = true
 """
+TASKS = ("pineapple-table-bowl", "pineapple-bowl-table", "bowl-table-shelf")  # both roles move (vision)
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture(scope="module")
-def setup(tmp_path_factory):
-    from tether.sim.demos import record_demos
-
-    root = tmp_path_factory.mktemp("play")
-    demos = root / "demos"
-    for i, task in enumerate(("pineapple-table-bowl", "pineapple-bowl-table")):
-        record_demos(task, 2, 10 * i, demos)
-    lib = root / "lib.toml"
-    lib.write_text(LIB)
-    return demos, lib
 
 
 @pytest.fixture(scope="module")
@@ -55,6 +49,20 @@ def ray_local():
     import test_play_parallel
 
     ray.cloudpickle.register_pickle_by_value(test_play_parallel)  # the stub worlds below
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory, ray_local):
+    from tether.sim.demos import ensure_demos_of
+    from tether.sim.workers import SimWorkers
+
+    root = tmp_path_factory.mktemp("play")
+    demos = root / "demos"
+    with SimWorkers(2) as pool:  # the same demos as one after another (tests/test_sim_workers.py)
+        ensure_demos_of([(t, 10 * i) for i, t in enumerate(TASKS)], 2, demos, workers=pool)
+    lib = root / "lib.toml"
+    lib.write_text(LIB)
+    return demos, lib
 
 
 def _config(out, demos, lib, attempts, **kw):
@@ -149,7 +157,7 @@ class StubWorld:
 class StubWorlds:
     scene: str | None = None  # None: every worker draws its own scene id
 
-    def __call__(self):
+    def __call__(self, world_id):
         from tether.play.parallel import WorldParts
 
         return WorldParts(StubWorld(), lambda rng, cause: None, None,

@@ -28,9 +28,10 @@ import numpy as np
 
 from tether.cluster import ActorPool, WorkerLostError, cpu_seconds, require_ray
 from tether.errors import ConfigError
+from tether.perception.cell import CellSetup
 from tether.play.bandit import UCBBandit
 from tether.play.config import PlayConfig, settings_diff
-from tether.play.interventions import Resetter
+from tether.play.interventions import InterventionDetector, Resetter
 from tether.play.loop import AttemptRunner, FinishedAttempt, PlayDriver, PlayTruth, open_play_dataset
 from tether.play.record import AttemptRecord
 from tether.play.stats import PlayStats
@@ -41,23 +42,26 @@ from tether.world import Observation, World
 
 @dataclass
 class WorldParts:
-    """What a worker needs of its world: the world, the person's reset, and the privileged truth
-    handle and the description for the run's saved settings when the world has them."""
+    """What a worker needs of its world: the world and the person's reset; the privileged truth
+    handle (and its intervention scorer), the cell's set-up for vision, and the description for
+    the run's saved settings, when the world has them."""
 
     world: World
     reset: Resetter
     truth: PlayTruth | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    truth_detector: InterventionDetector | None = None
+    cell: CellSetup | None = None
 
 
-WorldFactory = Callable[[], WorldParts]  # picklable: it is sent to every worker
+WorldFactory = Callable[[int], WorldParts]  # world id -> its parts; picklable: sent to every worker
 
 
 class PlayWorker:
     """A Ray actor: one world and the runner of its attempts."""
 
     def __init__(self, worlds: WorldFactory, world_id: int) -> None:
-        self.parts = worlds()
+        self.parts = worlds(world_id)
         self.world_id = world_id
         self.runner: AttemptRunner | None = None
         self.history: list[AttemptRecord] = []
@@ -74,6 +78,7 @@ class PlayWorker:
         library = TaskLibrary.from_toml(config.library) if config.library else TaskLibrary.default()
         self.runner = AttemptRunner(self.parts.world, config, reset=self.parts.reset, library=library,
                                     summaries=summaries, arms=arms, truth=self.parts.truth,
+                                    truth_detector=self.parts.truth_detector, cell=self.parts.cell,
                                     world_id=self.world_id, log=self.messages.append)
         self.runner.start(history)
         self.history = list(history)

@@ -157,6 +157,7 @@ def demo_attempt(world: SimWorld, task: str, seed: int, attempt: int) -> tuple[b
     """
     rng = attempt_seed(seed, task, attempt)
     world.reset(sample_layout(world, rng, task))
+    world.seed_noise([seed, sum(map(ord, task)), attempt, 1])  # the cameras' noise, the light's drift
     plan = ScriptedExpert(world, rng).plan(task)
     start = world.truth.snapshot()
     out = world.execute(plan, record=Recording(

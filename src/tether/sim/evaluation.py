@@ -44,6 +44,7 @@ if TYPE_CHECKING:
 # the best non-oracle backend in benchmarks/policy_table.py (see the README)
 DEFAULT_CORRESPONDENCE = "sift"
 TRIAL_SALT = 7919
+NOISE_SALT = 1  # a trial's camera noise: its own stream beside the scene's
 
 
 def trial_rng(seed: int, trial: int) -> np.random.Generator:
@@ -160,6 +161,7 @@ class TrialRunner:
         """Trial ``trial`` of seed ``seed``: its result, and its episode when the cell records."""
         world, task = self.world, self.cell.task
         world.truth.reset_scene(trial_rng(seed, trial), task)
+        world.seed_noise([seed, TRIAL_SALT, trial, NOISE_SALT])  # the cameras' noise, the light's drift
         obs = world.observe()
         t0 = time.perf_counter()
         try:

@@ -142,18 +142,21 @@ def record_play_demos(config: PlayConfig, scene: SceneConfig, log: Callable[[str
 
 @dataclass(frozen=True)
 class SimPlayWorlds:
-    """Builds a simulated play world with its reset and truth (sent to each Ray worker)."""
+    """Builds simulated play world ``i`` with its reset, truth and cell set-up (sent to each Ray
+    worker); world ``i``'s camera noise is seeded ``i``, world 0's as the sequential loop's."""
 
     scene: SceneConfig
     variant: str | None = None
     library: Path | None = None
 
-    def __call__(self) -> WorldParts:
+    def __call__(self, world_id: int = 0) -> WorldParts:
+        from tether.sim.perception import cell_setup
         from tether.sim.world import SimWorld
 
-        world = SimWorld(self.scene, variant=self.variant)
+        world = SimWorld(self.scene, variant=self.variant, noise_seed=world_id)
         library = TaskLibrary.from_toml(self.library) if self.library else TaskLibrary.default()
-        return WorldParts(world, SimReset(world.truth, library), world.truth, world_info(world.truth))
+        return WorldParts(world, SimReset(world.truth, library), world.truth, world_info(world.truth),
+                          SimInterventionDetector(world.truth, library), cell_setup(world))
 
 
 def sim_play_loop(config: PlayConfig, scene: SceneConfig | None = None, *, variant: str | None = None,
@@ -186,9 +189,12 @@ def sim_play_loop(config: PlayConfig, scene: SceneConfig | None = None, *, varia
     demos = record_play_demos(config, scene, say)
     config = replace(config, demos=demos)
     world = SimWorld(scene, variant=variant)
+    from tether.sim.perception import cell_setup
+
     library = TaskLibrary.from_toml(config.library) if config.library else TaskLibrary.default()
     try:
         return PlayLoop(world, config, reset=SimReset(world.truth, library), truth=world.truth,
+                        truth_detector=SimInterventionDetector(world.truth, library), cell=cell_setup(world),
                         world_info=world_info(world.truth), allow_changed=allow_changed,
                         on_attempt=on_attempt, log=log)
     except BaseException:
