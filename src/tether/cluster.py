@@ -103,12 +103,12 @@ class ActorPool:
     def call_all(self, method: str, *args: Any) -> list[Any]:
         """``method(*args)`` on every live actor, in actor order (set-up, describing worlds)."""
         refs = [getattr(a, method).remote(*args) for a, ok in zip(self.actors, self.alive, strict=True) if ok]
-        return self._get(refs)
+        return self.get(refs)
 
     def call(self, actor: int, method: str, *args: Any) -> Any:
-        return self._get([getattr(self.actors[actor], method).remote(*args)])[0]
+        return self.get([getattr(self.actors[actor], method).remote(*args)])[0]
 
-    def _get(self, refs: list[Any]) -> list[Any]:
+    def get(self, refs: list[Any]) -> list[Any]:
         try:
             return self._ray.get(refs)
         except self._ray.exceptions.RayTaskError as exc:

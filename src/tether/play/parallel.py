@@ -73,8 +73,10 @@ class PlayWorker:
         return self.parts.info, world.observe(), world.control_hz
 
     def start(self, config: PlayConfig, summaries: dict[str, list[DemoSummary]],
-              arms: dict[str, dict[str, int]], history: list[AttemptRecord]) -> dict[str, str]:
-        """Build the runner over the driver's library and set the scene as this world left it."""
+              arms: dict[str, dict[str, int]], history: list[AttemptRecord]
+              ) -> tuple[dict[str, str], list[str]]:
+        """Build the runner over the driver's library and set the scene as this world left it;
+        returns the names of its components and what it had to say."""
         library = TaskLibrary.from_toml(config.library) if config.library else TaskLibrary.default()
         self.runner = AttemptRunner(self.parts.world, config, reset=self.parts.reset, library=library,
                                     summaries=summaries, arms=arms, truth=self.parts.truth,
@@ -82,8 +84,9 @@ class PlayWorker:
                                     world_id=self.world_id, log=self.messages.append)
         self.runner.start(history)
         self.history = list(history)
+        said, self.messages[:] = list(self.messages), []
         return {"planner": self.runner.planner.name, "evaluator": self.runner.judge.name,
-                "detector": self.runner.detector.name}
+                "detector": self.runner.detector.name}, said
 
     def run(self, index: int, target: str, rng: np.random.Generator, bandit: UCBBandit,
             additions: list[tuple[str, str, int, DemoSummary]]) -> tuple[FinishedAttempt, list[str]]:
@@ -143,7 +146,11 @@ class ParallelPlayLoop(PlayDriver):
             library = ray.put(self.summaries)  # one copy in the object store for every worker
             refs = [a.start.remote(config, library, self.arms, self.history(w))
                     for w, a in enumerate(self.pool.actors)]
-            self.components: dict[str, str] = self.pool._get(refs)[0]
+            started = self.pool.get(refs)
+            self.components: dict[str, str] = started[0][0]
+            for w, (_, said) in enumerate(started):
+                for m in said:
+                    self.log(f"world {w}: {m}")
         except BaseException:
             self.pool.close()
             raise
