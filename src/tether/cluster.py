@@ -55,6 +55,16 @@ def connect(address: str | None = None, *, workers: int = 1) -> None:
         raise WorkersError(f"cannot connect to Ray at {address or 'a new local instance'}: {exc}") from exc
 
 
+def one_core() -> None:
+    """Keep a worker process to its one core: software rendering (Mesa's llvmpipe, which EGL falls
+    back to without a GPU) and OpenCV otherwise start a thread per core in every worker. Call it
+    before the first render; an LP_NUM_THREADS set in the environment wins."""
+    import cv2
+
+    os.environ.setdefault("LP_NUM_THREADS", "1")
+    cv2.setNumThreads(1)
+
+
 def cpu_seconds() -> float:
     """CPU seconds (user + system) of this process and its finished children (ffmpeg, ...)."""
     import resource

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from tether.cluster import ActorPool, WorkerLostError, cpu_seconds, require_ray
+from tether.cluster import ActorPool, WorkerLostError, cpu_seconds, one_core, require_ray
 from tether.errors import ConfigError
 from tether.perception.cell import CellSetup
 from tether.play.bandit import UCBBandit
@@ -61,6 +61,7 @@ class PlayWorker:
     """A Ray actor: one world and the runner of its attempts."""
 
     def __init__(self, worlds: WorldFactory, world_id: int) -> None:
+        one_core()
         self.parts = worlds(world_id)
         self.world_id = world_id
         self.runner: AttemptRunner | None = None

@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from tether.cluster import ActorPool, cpu_seconds
+from tether.cluster import ActorPool, cpu_seconds, one_core
 from tether.episode import Episode
 from tether.sim.config import SceneConfig
 from tether.sim.demos import DemoJob, demo_attempt
@@ -27,6 +27,7 @@ class SimWorker:
     world) it used, so a run of jobs of one kind builds them once."""
 
     def __init__(self) -> None:
+        one_core()
         self._cell: tuple[EvalCell, TrialRunner] | None = None
         self._demo: tuple[tuple[SceneConfig | None, str | None], SimWorld] | None = None
 
