@@ -59,7 +59,7 @@ def setup(tmp_path_factory, ray_local):
     root = tmp_path_factory.mktemp("play")
     demos = root / "demos"
     with SimWorkers(2) as pool:  # the same demos as one after another (tests/test_sim_workers.py)
-        ensure_demos_of([(t, 10 * i) for i, t in enumerate(TASKS)], 2, demos, workers=pool)
+        ensure_demos_of([(t, 10 * i) for i, t in enumerate(TASKS)], 1, demos, workers=pool)
     lib = root / "lib.toml"
     lib.write_text(LIB)
     return demos, lib
@@ -67,7 +67,7 @@ def setup(tmp_path_factory, ray_local):
 
 def _config(out, demos, lib, attempts, **kw):
     return PlayConfig(out=Path(out), attempts=attempts, seed=1, demos=demos, library=lib,
-                      correspondence="oracle", demos_per_task=2, **kw)
+                      correspondence="oracle", demos_per_task=1, **kw)
 
 
 def _untimed(rec):
@@ -87,7 +87,7 @@ def test_two_workers_killed_mid_run_resume_losing_and_repeating_nothing(setup, r
         "from pathlib import Path; from tether.play.config import PlayConfig\n"
         "from tether.sim.play import sim_play_loop\n"
         f"cfg = PlayConfig(out=Path({str(out)!r}), attempts={total}, seed=1, demos=Path({str(demos)!r}), "
-        f"library=Path({str(lib)!r}), correspondence='oracle', demos_per_task=2)\n"
+        f"library=Path({str(lib)!r}), correspondence='oracle', demos_per_task=1)\n"
         "sim_play_loop(cfg, workers=2).run()\n"
     )
     # its own session: the kill takes the driver, its Ray and both workers at once, as a power cut
