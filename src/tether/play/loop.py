@@ -70,6 +70,7 @@ from tether.tasks import TaskLibrary
 from tether.world import Observation, Recording, World
 
 PLAY_EPISODE_OFFSET = 1_000_000  # play episodes' ids in the policy, apart from the demos'
+LEARN_DEMOS = 5  # demos per task the scene estimator learns what things look like from
 _ERR = 8000  # characters of an error message kept in a record (VLM errors quote the reply whole)
 
 
@@ -169,8 +170,9 @@ class AttemptRunner:
         ctx = BuildContext(self.library, world, truth, self.matcher,
                            self.estimator if cell is not None else None, dict(config.planner_options))
         self.planner = make_planner(config.planner, ctx)
+        # a fallback that is the planner itself would only fail again the same way
         self.fallback = (make_planner(config.fallback_planner, replace(ctx, options={}))
-                         if config.fallback_planner else None)
+                         if config.fallback_planner and config.fallback_planner != config.planner else None)
         self.judge = make_judge(config.evaluator, replace(ctx, options=dict(config.evaluator_options)))
         self.detector = make_detector(config.detector, replace(ctx, options={}))
         if cell is not None and self._estimator is None:
@@ -197,17 +199,20 @@ class AttemptRunner:
     def matcher(self) -> Matcher:
         """The correspondence backend (built once; shared by the policies and the correspondence judge)."""
         if self._matcher is None:
-            kw: dict[str, Any] = {"truth": self.truth} if self.cfg.correspondence == "oracle" else {}
-            self._matcher = make_matcher(self.cfg.correspondence, **kw)
+            self._matcher = make_matcher(self.cfg.correspondence, truth=self.truth)
         return self._matcher
 
     def estimator(self) -> SceneEstimator:
-        """The scene-state estimator, learned once from the cell's set-up and the demos."""
+        """The scene-state estimator, learned once from the cell's set-up and the demos (of any
+        task of the dataset whose spec says what it moves: a role needs a task that moves it)."""
         if self._estimator is None:
             if self.cell is None:
                 raise TetherError("vision components need the cell's set-up (empty views and layout)")
-            demos = [d for task in self.library.names for d in self.summaries.get(task, [])]
-            self._estimator = SceneEstimator.learn(self.cell, demos, self.library.specs)
+            specs = {**TaskLibrary.default().specs, **self.library.specs}
+            ds = EpisodeDataset.open(self.demo_root)
+            demos = [d for task in ds.tasks if task in specs
+                     for d in (self.summaries.get(task) or load_summaries(ds, task, limit=LEARN_DEMOS))]
+            self._estimator = SceneEstimator.learn(self.cell, demos, specs)
         return self._estimator
 
     def _policy(self, task: str) -> TetherPolicy:
@@ -344,6 +349,23 @@ class AttemptRunner:
                 names.append(name)
         return tuple(names)
 
+    def _save_estimate(self, index: int, obs: Observation) -> None:
+        """What vision saw when the scene was reset: the estimate drawn over both views."""
+        import cv2
+
+        from tether.perception.viz import draw_estimate
+
+        est = self._estimator
+        assert est is not None
+        e = est.estimate(obs)
+        est.estimate_images(obs.images, obs.frame_id)  # its masks, for the picture
+        cams = est.setup.cameras
+        truth = None if self.truth is None else {r: v["location"] for r, v in self.truth.role_state().items()}
+        img = draw_estimate({c: obs.images[c] for c in cams}, obs.calibrations, e, est.last_masks, truth)
+        ok, png = cv2.imencode(".png", np.ascontiguousarray(img[..., ::-1]))
+        if ok:  # written by the driver when it commits the attempt, as the infeasible views
+            self._files[f"interventions/{index:06d}.png"] = png.tobytes()
+
     def attempt(self, index: int, target: str, rng: np.random.Generator, bandit: UCBBandit,
                 recent: Sequence[AttemptRecord]) -> _Pending:
         """Run attempt ``index`` towards ``target`` (its judge may still be working when it returns).
@@ -358,12 +380,16 @@ class AttemptRunner:
         def timed(stage: str, t0: float) -> None:
             timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
 
-        t = time.perf_counter()
-        self.world.go_home()
-        timed("home", t)
-        t = time.perf_counter()
-        before = self.world.observe()
-        timed("observe", t)
+        def home_and_look() -> Observation:
+            t = time.perf_counter()
+            self.world.go_home()
+            timed("home", t)
+            t = time.perf_counter()
+            obs = self.world.observe()
+            timed("observe", t)
+            return obs
+
+        before = home_and_look()
         plan_step = self._plan(before, target)
         timings["plan"] = plan_step.seconds
         act: ActStep | None = None
@@ -379,13 +405,7 @@ class AttemptRunner:
             timings["decide"] = act.decision_s
             timings["execute"] = act.execute_s
             if act.executed and plan is not None:
-                # the scene is judged as the next attempt will see it: the arm back home
-                t = time.perf_counter()
-                self.world.go_home()
-                timed("home", t)
-                t = time.perf_counter()
-                after = self.world.observe()
-                timed("observe", t)
+                after = home_and_look()  # judged as the next attempt will see it: the arm back home
                 if self.truth is not None:  # scored once, right after the rollout
                     o = self.truth.evaluate(act.task, before.frame_id)
                     truth_success = (bool(o.success), str(o.reason))
@@ -411,6 +431,8 @@ class AttemptRunner:
                               plan_correct(self.library, truth_before, plan_step))
         if cause is not None:
             self.log(f"intervention: {cause}; resetting the scene")
+            if self._estimator is not None:
+                self._save_estimate(index, after)
             t = time.perf_counter()
             self.reset_scene(rng, cause)
             timed("reset", t)

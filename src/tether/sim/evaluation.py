@@ -17,9 +17,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from tether.correspondence.base import Matcher
 from tether.correspondence.feature_cache import FeatureCache
-from tether.correspondence.registry import make_matcher as make_backend
+from tether.correspondence.registry import make_matcher
 from tether.data import EpisodeDataset
 from tether.episode import Episode
 from tether.errors import TetherError
@@ -34,7 +33,7 @@ from tether.policies import (
 from tether.sim.config import SceneConfig, load_config
 from tether.sim.tasks import get_task, instruction
 from tether.sim.world import SimWorld
-from tether.summary import feature_cache_dir, load_summaries
+from tether.summary import DemoSummary, feature_cache_dir, load_summaries
 from tether.tasks import TaskLibrary
 from tether.world import Recording
 
@@ -49,13 +48,6 @@ NOISE_SALT = 1  # a trial's camera noise: its own stream beside the scene's
 
 def trial_rng(seed: int, trial: int) -> np.random.Generator:
     return np.random.default_rng([seed, TRIAL_SALT, trial])
-
-
-def make_matcher(name: str, world: SimWorld, **kwargs: Any) -> Matcher:
-    """A correspondence backend by name; the privileged ``oracle`` gets this world's truth."""
-    if name == "oracle":
-        kwargs = {**kwargs, "truth": world.truth}
-    return make_backend(name, **kwargs)
 
 
 def task_spec(task: str):
@@ -117,6 +109,18 @@ def _warn_if_other_world(demos: str | Path, cfg: SceneConfig) -> None:
         warnings.warn(f"{why}; warped plans may miss", stacklevel=3)
 
 
+def _demos_and_world(task: str, demos: str | Path, num_demos: int, config: SceneConfig | None,
+                     variant: str | None) -> tuple[list[DemoSummary], SimWorld]:
+    """The task's demo summaries (an error if there are none) and a world to run them in."""
+    get_task(task)
+    summaries = load_summaries(demos, task, limit=num_demos)
+    if not summaries:
+        raise TetherError(f"{demos}: no successful demos of task {task!r}")
+    cfg = config or load_config()
+    _warn_if_other_world(demos, cfg)
+    return summaries, SimWorld(cfg, variant=variant)
+
+
 @dataclass(frozen=True)
 class EvalCell:
     """What one evaluation runs its trials with (a cell of the policy table): a Ray worker builds
@@ -143,16 +147,15 @@ class TrialRunner:
 
     def __init__(self, cell: EvalCell) -> None:
         self.cell = cell
-        summaries = load_summaries(cell.demos, cell.task, limit=cell.num_demos)
-        if not summaries:
-            raise TetherError(f"{cell.demos}: no successful demos of task {cell.task!r}")
+        summaries, self.world = _demos_and_world(cell.task, cell.demos, cell.num_demos, cell.config,
+                                                 cell.variant)
         self.num_demos = len(summaries)
-        self.world = SimWorld(cell.config or load_config(), variant=cell.variant)
         pconf = PolicyConfig.for_world(self.world, task_spec(cell.task))
         needs_matcher = cell.policy in NEEDS_MATCHER
-        matcher = (make_matcher(cell.correspondence, self.world, **dict(cell.matcher_kwargs))
+        matcher = (make_matcher(cell.correspondence, truth=self.world.truth, **dict(cell.matcher_kwargs))
                    if needs_matcher else None)
-        xview = make_matcher(cell.cross_view, self.world) if cell.cross_view and needs_matcher else None
+        xview = (make_matcher(cell.cross_view, truth=self.world.truth)
+                 if cell.cross_view and needs_matcher else None)
         cache = FeatureCache(feature_cache_dir(cell.demos))
         self.policy: Policy = make_policy(cell.policy, summaries, matcher=matcher, config=pconf,
                                           cross_view=xview, feature_cache=cache, truth=self.world.truth)
@@ -284,14 +287,9 @@ def run_with_pictures(
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    summaries = load_summaries(demos, task, limit=num_demos)
-    if not summaries:
-        raise TetherError(f"{demos}: no successful demos of task {task!r}")
-    cfg = config or load_config()
-    _warn_if_other_world(demos, cfg)
-    world = SimWorld(cfg, variant=variant)
+    summaries, world = _demos_and_world(task, demos, num_demos, config, variant)
     try:
-        policy = TetherPolicy(summaries, make_matcher(correspondence, world),
+        policy = TetherPolicy(summaries, make_matcher(correspondence, truth=world.truth),
                               PolicyConfig.for_world(world, task_spec(task)),
                               feature_cache=FeatureCache(feature_cache_dir(demos)))
         world.truth.reset_scene(trial_rng(seed, 0), task)
