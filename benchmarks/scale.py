@@ -3,9 +3,10 @@
     python benchmarks/scale.py --out runs/bench/scale [--workers 1,2] [--parts play,table,make-run]
         [--attempts 40] [--trials 10] [--results benchmarks/results/scale]
 
-* ``play``: the default play settings (symbolic planner, sim judge and detector, sift, scene
-  config default, 10 demos per task) for ``--attempts`` attempts from a fresh run folder, once
-  per worker count (1 is the sequential loop in this process, no Ray). Rates: attempts over
+* ``play``: play with its defaults (``PlayConfig``: today the vision planner, judge and detector
+  with sift correspondences; ``--stack privileged`` for the simulator's stand-ins), the default
+  scene and 10 demos per task, for ``--attempts`` attempts from a fresh run folder, once per
+  worker count (1 is the sequential loop in this process, no Ray). Rates: attempts over
   the run's own clock (from the driver's start to its last commit, the play report's
   definition), and end to end (Ray start and world building included).
 * ``table``: a policy table of tether + sift with 10 demos on the six play tasks, ``--trials``
@@ -62,10 +63,15 @@ def record_demos_for(root: Path, pool: SimWorkers | None, num: int) -> None:
             ensure_demos(task, num, seed, root)
 
 
-def part_play(out: Path, demos: Path, workers: int, attempts: int, num: int) -> dict[str, Any]:
+STACKS = {"default": {}, "privileged": {"planner": "symbolic", "fallback_planner": "symbolic",
+                                        "evaluator": "sim", "detector": "sim"}}
+
+
+def part_play(out: Path, demos: Path, workers: int, attempts: int, num: int,
+              stack: dict[str, Any]) -> dict[str, Any]:
     run = out / f"play_w{workers}"
     shutil.rmtree(run, ignore_errors=True)
-    cfg = PlayConfig(out=run, attempts=attempts, seed=0, demos=demos, demos_per_task=num)
+    cfg = PlayConfig(out=run, attempts=attempts, seed=0, demos=demos, demos_per_task=num, **stack)
     cpu0, t0 = cpu_seconds(), time.perf_counter()
     loop = sim_play_loop(cfg, workers=workers)
     t_ready = time.perf_counter()
@@ -94,6 +100,7 @@ def part_play(out: Path, demos: Path, workers: int, attempts: int, num: int) -> 
         "driver_cpu_s_per_attempt": driver_cpu / max(s["attempts"], 1),
         "worker_cpu_s_per_attempt": worker_cpu / max(s["attempts"], 1),
         "seconds_per_attempt_by_stage": s["seconds_per_attempt"],
+        "components": loop.components, "play_config": cfg.to_json(),
     }
 
 
@@ -173,6 +180,8 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--results", type=Path, default=Path("benchmarks/results/scale"))
     ap.add_argument("--force", action="store_true", help="redo parts already measured")
+    ap.add_argument("--stack", choices=tuple(STACKS), default="default",
+                    help="play components: PlayConfig's defaults, or the simulator's privileged ones")
     ap.add_argument("--quick", action="store_true",
                     help="a smoke test: 2 demos per task, 4 attempts, 2 trials, make run with 2 demos and "
                     "4 attempts (results under runs/, not benchmarks/)")
@@ -189,6 +198,7 @@ def main() -> None:
     path = args.results / "scale.json"
     res: dict[str, Any] = json.loads(path.read_text()) if path.exists() and not args.force else {}
     res["settings"] = {"attempts": args.attempts, "trials": args.trials, "demos_per_task": num,
+                       "stack": args.stack,
                        "make_run": {"num": num, "attempts": make_attempts}, "quick": args.quick}
     demos = args.out / "demos"
     if {"play", "table"} & set(parts):
@@ -207,7 +217,7 @@ def main() -> None:
             print(f"{part} with {n} workers ...", flush=True)
             before = machine()
             if part == "play":
-                r = part_play(args.out, demos, n, args.attempts, num)
+                r = part_play(args.out, demos, n, args.attempts, num, STACKS[args.stack])
             elif part == "table":
                 r = part_table(args.out, demos, n, args.trials, num)
             elif part == "make-run":
