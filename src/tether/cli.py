@@ -22,6 +22,7 @@ app.add_typer(sim_app, name="sim")
 app.add_typer(demos_app, name="demos")
 play_app = typer.Typer(help="Autonomous functional play.", invoke_without_command=True)
 app.add_typer(play_app, name="play")
+app.add_typer(__import__("tether.learn.cli", fromlist=["app"]).app, name="learn")
 console = Console(stderr=True)
 
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="Scene config (TOML).")]
@@ -317,6 +318,10 @@ def play_cmd(
         "--vlm-max-side", help="VLM planner/judge: longest image side sent (pixels).")] = None,
     vlm_format: Annotated[str | None, typer.Option(
         "--vlm-format", help="VLM planner/judge: image encoding, jpeg or png.")] = None,
+    train_every: Annotated[int | None, typer.Option(
+        "--train-every", help="Every N attempts retrain a Diffusion Policy per task on the successes so "
+        "far, in the background (curve in the report).")] = None,
+    train_steps: Annotated[int, typer.Option("--train-steps", help="Optimiser steps per retraining.")] = 2500,
     config: ConfigOpt = None,
     workers: WorkersOpt = 1,
     address: AddressOpt = None,
@@ -362,8 +367,21 @@ def play_cmd(
 
         loop = sim_play_loop(cfg, _load(config), allow_changed=allow_changed, log=lambda m: _say(m, "dim"),
                              workers=workers, address=address)
+        trainer = None
+        if train_every:
+            from tether.learn.schedule import BackgroundTrainer, TrainEvery
+
+            trainer = BackgroundTrainer(out, out / "play", TrainEvery(train_every, train_steps))
+            for folder in trainer.resume():
+                _say(f"retraining again (it was cut off): {folder}", "dim")
+
+        def on_attempt(_rec, stats) -> None:
+            live.update(table(stats))
+            if trainer is not None:
+                trainer.on_attempt(stats.attempts, loop.success_counts)
+
         with Live(table(loop.stats), console=console, refresh_per_second=2) as live:
-            loop.on_attempt = lambda _rec, stats: live.update(table(stats))
+            loop.on_attempt = on_attempt
             try:
                 stats = loop.run()
             finally:
