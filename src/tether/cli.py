@@ -12,6 +12,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from tether.errors import TetherError
+from tether.robot import cli as robot_cli
 
 app = typer.Typer(no_args_is_help=True, help="tether: few-demo trajectory warping and play.")
 sim_app = typer.Typer(no_args_is_help=True, help="The simulated play world.")
@@ -20,6 +21,7 @@ app.add_typer(sim_app, name="sim")
 app.add_typer(demos_app, name="demos")
 play_app = typer.Typer(help="Autonomous functional play.", invoke_without_command=True)
 app.add_typer(play_app, name="play")
+app.add_typer(robot_cli.robot_app, name="robot")
 console = Console(stderr=True)
 
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="Scene config (TOML).")]

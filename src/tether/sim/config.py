@@ -76,6 +76,20 @@ class TableConfig:
 
 
 @dataclass(frozen=True)
+class CharucoConfig:
+    """A ChArUco calibration board (a thin textured plate, visual only) on a mocap body: off unless
+    the scene file has a ``[charuco]`` table. ``position``/``rpy`` place the board frame (OpenCV's:
+    origin at a corner, z into the board); rpy in degrees, extrinsic xyz."""
+
+    squares: tuple[int, int] = (7, 5)
+    square_length: float = 0.04
+    marker_length: float = 0.03
+    dictionary: str = "DICT_5X5_100"
+    position: tuple[float, float, float] = (0.35, 0.14, 0.001)
+    rpy: tuple[float, float, float] = (180.0, 0.0, 0.0)  # face up on the table
+
+
+@dataclass(frozen=True)
 class SceneConfig:
     control_hz: int
     physics_substeps: int
@@ -94,6 +108,7 @@ class SceneConfig:
     variants: dict[str, dict[str, str]]
     cameras: dict[str, CameraConfig]
     source: str = field(default="<default>", compare=False)
+    charuco: CharucoConfig | None = None
 
     def region(self, surface: str, role: str | None = None) -> Region:
         """Where objects of ``role`` are placed on ``surface``: ``SURFACE_ROLE`` if given, else ``SURFACE``.
@@ -114,6 +129,8 @@ class SceneConfig:
         d = asdict(self)
         for k in ("fruit", "container", "source"):
             d.pop(k)
+        if d["charuco"] is None:  # scenes without a board keep the fingerprint they always had
+            d.pop("charuco")
         return hashlib.sha1(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
     @property
@@ -268,7 +285,8 @@ def parse_config(data: dict[str, Any], source: str = "<dict>") -> SceneConfig:
     data = _table(data, "<root>")
     _unknown(
         data,
-        {"sim", "workspace", "table", "shelf", "placement", "objects", "scene", "variants", "cameras"},
+        {"sim", "workspace", "table", "shelf", "placement", "objects", "scene", "variants", "cameras",
+         "charuco"},
         "<root>",
     )
     sim = _table(_get(data, "sim", "<root>"), "sim")
@@ -370,7 +388,29 @@ def parse_config(data: dict[str, Any], source: str = "<dict>") -> SceneConfig:
         variants=variants,
         cameras=cameras,
         source=source,
+        charuco=_parse_charuco(_table(data["charuco"], "charuco")) if "charuco" in data else None,
     )
+
+
+def _parse_charuco(d: dict[str, Any]) -> CharucoConfig:
+    p = "charuco"
+    _unknown(d, {"squares", "square_length", "marker_length", "dictionary", "position", "rpy"}, p)
+    c = CharucoConfig()
+    sq = d.get("squares", list(c.squares))
+    squares = (_int(sq[0], f"{p}.squares[0]", lo=2), _int(sq[1], f"{p}.squares[1]", lo=2)) \
+        if isinstance(sq, list) and len(sq) == 2 else None
+    if squares is None:
+        raise ConfigError(f"{p}.squares: must be [columns, rows], got {sq!r}")
+    square = _num(d.get("square_length", c.square_length), f"{p}.square_length", positive=True)
+    marker = _num(d.get("marker_length", c.marker_length), f"{p}.marker_length", positive=True)
+    if marker >= square:
+        raise ConfigError(f"{p}.marker_length: must be below square_length ({marker} >= {square})")
+    dictionary = d.get("dictionary", c.dictionary)
+    if not isinstance(dictionary, str) or not dictionary.startswith("DICT_"):
+        raise ConfigError(f"{p}.dictionary: must name an ArUco dictionary such as DICT_5X5_100, got {dictionary!r}")
+    return CharucoConfig(squares, square, marker, dictionary,
+                         _vec(d.get("position", list(c.position)), 3, f"{p}.position"),  # type: ignore[arg-type]
+                         _vec(d.get("rpy", list(c.rpy)), 3, f"{p}.rpy"))  # type: ignore[arg-type]
 
 
 def load_config(path: str | Path | None = None) -> SceneConfig:

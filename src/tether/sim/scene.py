@@ -10,6 +10,7 @@ cylinder for fruit (round collision shapes topple), and a ring of boxes plus a f
 from __future__ import annotations
 
 import hashlib
+import os
 import tempfile
 from pathlib import Path
 
@@ -252,6 +253,36 @@ def _shelf_xml(cfg: SceneConfig, tex_path: Path) -> str:
     return "\n".join(parts)
 
 
+CHARUCO_BODY = "charuco_board"
+CHARUCO_THICKNESS = 0.002
+
+
+def charuco_xml(cfg: SceneConfig) -> tuple[str, str]:
+    """(asset XML, body XML) of the scene's ChArUco board; empty without one. The texture is the
+    board cv2.aruco draws, written once; the box's top face shows it with the board frame at the
+    face's (-x, +y) corner, x along +x, y along -y (see :func:`tether.sim.charuco.geom_from_board`)."""
+    c = cfg.charuco
+    if c is None:
+        return "", ""
+    from tether.robot.charuco import CharucoSpec
+
+    spec = CharucoSpec(c.squares, c.square_length, c.marker_length, c.dictionary)
+    key = hashlib.sha1(repr(spec.to_dict()).encode()).hexdigest()[:16]
+    path = _TEXTURE_DIR / f"charuco-{key}.png"
+    if not path.exists():
+        _TEXTURE_DIR.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp.png")
+        cv2.imwrite(str(tmp), spec.image(pixels_per_metre=4000.0))
+        tmp.replace(path)
+    w, h = spec.size
+    asset = (f'<texture name="tex_charuco" type="2d" file="{path}"/>'
+             f'<material name="mat_charuco" texture="tex_charuco" texrepeat="1 1" specular="0" shininess="0"/>')
+    body = (f'<body name="{CHARUCO_BODY}" mocap="true" pos="0 0 -2">'
+            f'<geom name="charuco_plate" type="box" size="{w / 2:.6g} {h / 2:.6g} {CHARUCO_THICKNESS / 2}" '
+            f'material="mat_charuco" contype="0" conaffinity="0" group="2"/></body>')
+    return asset, body
+
+
 def build_mjcf(cfg: SceneConfig, distractor_names: list[str] | None = None) -> str:
     """The whole world as an MJCF string. Only the active fruit and container are built."""
     active = [cfg.objects[cfg.fruit], cfg.objects[cfg.container]]
@@ -264,6 +295,9 @@ def build_mjcf(cfg: SceneConfig, distractor_names: list[str] | None = None) -> s
     t = cfg.table
     table_tex = noise_texture(t.color, 7, size=512, contrast=0.35, kind=t.texture)
     shelf_tex = noise_texture(cfg.shelf.color, 11, size=256, contrast=0.3, kind=cfg.shelf.texture)
+    board_asset, board_body = charuco_xml(cfg)
+    assets.append(board_asset)
+    bodies.append(board_body)
     wrist = next((c for c in cfg.cameras.values() if c.mount == "hand"), None)
     cams = "\n".join(_static_camera_xml(c) for c in cfg.cameras.values() if c.mount == "world")
     tx, ty = t.center

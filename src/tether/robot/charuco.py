@@ -1,0 +1,263 @@
+"""ChArUco boards: their spec, their texture, detection and the three calibrations tether needs.
+
+* intrinsics: ``calibrateCamera`` on the board's corners seen in several views;
+* extrinsics from a board at a known pose (one or more placements on the table): one PnP over all
+  placements' corners in world coordinates gives the camera's pose in the robot base frame;
+* hand-eye with the board held by the gripper: ``calibrateRobotWorldHandEye`` on the arm's TCP poses
+  and the board's pose seen by the static camera gives the camera in the base frame (and the board
+  in the gripper).
+
+OpenCV 4.7+/5 API (``CharucoDetector.detectBoard``, ``Board.matchImagePoints``); the board frame is
+OpenCV's: origin at the board's top-left corner, x along its columns, y down its rows, z into it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from tether.errors import CalibrationError
+from tether.geometry import invert_pose
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CharucoSpec:
+    squares: tuple[int, int] = (7, 5)  # columns, rows
+    square_length: float = 0.04  # m
+    marker_length: float = 0.03  # m
+    dictionary: str = "DICT_5X5_100"
+
+    def __post_init__(self) -> None:
+        if min(self.squares) < 2:
+            raise CalibrationError(f"charuco board needs at least 2x2 squares, got {self.squares}")
+        if not 0 < self.marker_length < self.square_length:
+            raise CalibrationError(f"charuco marker_length {self.marker_length} must be in (0, "
+                                   f"square_length {self.square_length})")
+        if not hasattr(cv2.aruco, self.dictionary):
+            raise CalibrationError(f"unknown ArUco dictionary {self.dictionary!r} (e.g. DICT_5X5_100)")
+
+    @property
+    def size(self) -> tuple[float, float]:
+        """Width and height of the board (m)."""
+        return self.squares[0] * self.square_length, self.squares[1] * self.square_length
+
+    def board(self) -> cv2.aruco.CharucoBoard:
+        d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
+        return cv2.aruco.CharucoBoard(tuple(self.squares), self.square_length, self.marker_length, d)
+
+    def image(self, pixels_per_metre: float = 4000.0) -> NDArray[np.uint8]:
+        """The printable board (grey, no margin): print it at exactly :attr:`size`."""
+        w, h = self.size
+        return self.board().generateImage((round(w * pixels_per_metre), round(h * pixels_per_metre)),
+                                          marginSize=0, borderBits=1)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"squares": list(self.squares), "square_length": self.square_length,
+                "marker_length": self.marker_length, "dictionary": self.dictionary}
+
+
+@dataclass(frozen=True)
+class Detection:
+    """Board corners found in one image: pixels, their ids and their board-frame 3-D points."""
+
+    pixels: FloatArray  # (N, 2)
+    ids: NDArray[np.int32]  # (N,)
+    object_points: FloatArray  # (N, 3) board frame
+    markers: int
+    image_size: tuple[int, int]  # width, height
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+def detect(image: NDArray[np.uint8], spec: CharucoSpec, min_corners: int = 6) -> Detection | None:
+    """The board's ChArUco corners in ``image`` (RGB or grey), or None when too few were found."""
+    grey = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+    board = spec.board()
+    det = cv2.aruco.CharucoDetector(board)
+    corners, ids, _mc, mids = det.detectBoard(grey)
+    if ids is None or len(ids) < min_corners:
+        return None
+    obj, img = board.matchImagePoints(corners, ids)
+    return Detection(pixels=img.reshape(-1, 2).astype(np.float64), ids=ids.ravel().astype(np.int32),
+                     object_points=obj.reshape(-1, 3).astype(np.float64),
+                     markers=0 if mids is None else len(mids), image_size=(grey.shape[1], grey.shape[0]))
+
+
+@dataclass
+class IntrinsicsResult:
+    K: FloatArray
+    distortion: FloatArray  # OpenCV (k1, k2, p1, p2, k3)
+    rms: float  # px, over all views
+    per_view_rms: list[float]
+    views: int
+    image_size: tuple[int, int]
+    board_poses: list[FloatArray] = field(default_factory=list)  # camera_from_board per view
+
+
+def _pose(rvec: Any, tvec: Any) -> FloatArray:
+    T = np.eye(4)
+    T[:3, :3] = cv2.Rodrigues(np.asarray(rvec, float))[0]
+    T[:3, 3] = np.asarray(tvec, float).ravel()
+    return T
+
+
+def _rms(a: FloatArray, b: FloatArray) -> float:
+    return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
+
+
+def calibrate_intrinsics(detections: Sequence[Detection], *, distortion: bool = True,
+                         min_views: int = 4) -> IntrinsicsResult:
+    """K (and lens distortion unless ``distortion=False``) from several views of the board."""
+    dets = [d for d in detections if d is not None and len(d) >= 6]
+    if len(dets) < min_views:
+        raise CalibrationError(f"intrinsics need the board in at least {min_views} views with 6+ corners, "
+                               f"got {len(dets)}; tilt the board between views")
+    size = dets[0].image_size
+    if any(d.image_size != size for d in dets):
+        raise CalibrationError("intrinsics views differ in image size")
+    flags = 0 if distortion else (cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3 |
+                                  cv2.CALIB_ZERO_TANGENT_DIST)
+    obj = [d.object_points.astype(np.float32) for d in dets]
+    img = [d.pixels.astype(np.float32) for d in dets]
+    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(obj, img, size, None, None, flags=flags)
+    per_view, poses = [], []
+    for d, rv, tv in zip(dets, rvecs, tvecs, strict=True):
+        proj, _ = cv2.projectPoints(d.object_points, rv, tv, K, dist)
+        per_view.append(_rms(proj.reshape(-1, 2), d.pixels))
+        poses.append(_pose(rv, tv))
+    return IntrinsicsResult(np.asarray(K, float), np.asarray(dist, float).ravel(), float(rms), per_view,
+                            len(dets), size, poses)
+
+
+def board_pose(det: Detection, K: FloatArray, dist: FloatArray | None = None) -> tuple[FloatArray, float]:
+    """camera_from_board for one detection and its reprojection error (px)."""
+    d = np.zeros(5) if dist is None else dist
+    ok, rv, tv = cv2.solvePnP(det.object_points, det.pixels, K, d, flags=cv2.SOLVEPNP_IPPE)
+    if not ok:
+        raise CalibrationError("solvePnP failed on the board")
+    rv, tv = cv2.solvePnPRefineLM(det.object_points, det.pixels, K, d, rv, tv)
+    proj, _ = cv2.projectPoints(det.object_points, rv, tv, K, d)
+    return _pose(rv, tv), _rms(proj.reshape(-1, 2), det.pixels)
+
+
+@dataclass
+class ExtrinsicsResult:
+    world_from_camera: FloatArray
+    rms: float  # px over all corners used
+    per_view_rms: list[float]
+    corners: int
+    board_in_gripper: FloatArray | None = None  # hand-eye only
+
+
+def _to_world(T: FloatArray, pts: FloatArray) -> FloatArray:
+    return pts @ T[:3, :3].T + T[:3, 3]
+
+
+def extrinsics_from_known_boards(detections: Sequence[Detection], world_from_board: Sequence[FloatArray],
+                                 K: FloatArray, dist: FloatArray | None = None) -> ExtrinsicsResult:
+    """The camera pose from the board lying at known poses (one PnP over every placement's corners)."""
+    if len(detections) != len(world_from_board) or not detections:
+        raise CalibrationError("extrinsics need one known board pose per detection")
+    d = np.zeros(5) if dist is None else dist
+    pts = np.vstack([_to_world(np.asarray(T, float), det.object_points)
+                     for det, T in zip(detections, world_from_board, strict=True)])
+    pix = np.vstack([det.pixels for det in detections])
+    # start from the first placement's own PnP, then refine over all corners
+    T_cb, _ = board_pose(detections[0], K, d)
+    T_cw = T_cb @ invert_pose(world_from_board[0])
+    rv, tv = cv2.Rodrigues(T_cw[:3, :3])[0], T_cw[:3, 3].copy()
+    rv, tv = cv2.solvePnPRefineLM(pts, pix, K, d, rv, tv)
+    T_cw = _pose(rv, tv)
+    per_view = []
+    for det, T in zip(detections, world_from_board, strict=True):
+        proj, _ = cv2.projectPoints(_to_world(np.asarray(T, float), det.object_points), rv, tv, K, d)
+        per_view.append(_rms(proj.reshape(-1, 2), det.pixels))
+    proj, _ = cv2.projectPoints(pts, rv, tv, K, d)
+    return ExtrinsicsResult(invert_pose(T_cw), _rms(proj.reshape(-1, 2), pix), per_view, len(pix))
+
+
+def hand_eye(detections: Sequence[Detection], base_from_gripper: Sequence[FloatArray], K: FloatArray,
+             dist: FloatArray | None = None, min_views: int = 5) -> ExtrinsicsResult:
+    """A static camera's pose from a board held by the gripper (eye-to-hand), with
+    ``calibrateRobotWorldHandEye``: the board plays OpenCV's camera, the static camera its world."""
+    if len(detections) != len(base_from_gripper):
+        raise CalibrationError("hand-eye needs one TCP pose per detection")
+    if len(detections) < min_views:
+        raise CalibrationError(f"hand-eye needs at least {min_views} views, got {len(detections)}; move and "
+                               "turn the gripper between them")
+    d = np.zeros(5) if dist is None else dist
+    cam_board = [board_pose(det, K, d)[0] for det in detections]
+    board_cam = [invert_pose(T) for T in cam_board]  # OpenCV's "world to camera"
+    gripper_base = [invert_pose(np.asarray(T, float)) for T in base_from_gripper]  # "base to gripper"
+    R_cb, t_cb, R_bg, t_bg = cv2.calibrateRobotWorldHandEye(
+        [T[:3, :3] for T in board_cam], [T[:3, 3] for T in board_cam],
+        [T[:3, :3] for T in gripper_base], [T[:3, 3] for T in gripper_base],
+        method=cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH)
+    cam_from_base = np.eye(4)
+    cam_from_base[:3, :3], cam_from_base[:3, 3] = R_cb, np.ravel(t_cb)
+    board_from_gripper = np.eye(4)
+    board_from_gripper[:3, :3], board_from_gripper[:3, 3] = R_bg, np.ravel(t_bg)
+    gripper_from_board = invert_pose(board_from_gripper)
+    # refine jointly: corners in base coordinates through the arm's poses, one PnP for the camera
+    boards = [np.asarray(T, float) @ gripper_from_board for T in base_from_gripper]
+    init = invert_pose(cam_from_base)
+    res = _refine(detections, boards, K, d, init)
+    res.board_in_gripper = gripper_from_board
+    return res
+
+
+def _refine(detections: Sequence[Detection], world_from_board: Sequence[FloatArray], K: FloatArray,
+            d: FloatArray, world_from_camera: FloatArray) -> ExtrinsicsResult:
+    pts = np.vstack([_to_world(T, det.object_points) for det, T in zip(detections, world_from_board, strict=True)])
+    pix = np.vstack([det.pixels for det in detections])
+    T_cw = invert_pose(world_from_camera)
+    rv, tv = cv2.Rodrigues(T_cw[:3, :3])[0], T_cw[:3, 3].copy()
+    rv, tv = cv2.solvePnPRefineLM(pts, pix, K, d, rv, tv)
+    per_view = []
+    for det, T in zip(detections, world_from_board, strict=True):
+        proj, _ = cv2.projectPoints(_to_world(T, det.object_points), rv, tv, K, d)
+        per_view.append(_rms(proj.reshape(-1, 2), det.pixels))
+    proj, _ = cv2.projectPoints(pts, rv, tv, K, d)
+    return ExtrinsicsResult(invert_pose(_pose(rv, tv)), _rms(proj.reshape(-1, 2), pix), per_view, len(pix))
+
+
+def draw_detection(image: NDArray[np.uint8], det: Detection | None, reprojected: FloatArray | None = None,
+                   label: str = "") -> NDArray[np.uint8]:
+    """The image with the detected corners (green) and, when given, their reprojections (red)."""
+    out = np.ascontiguousarray(image.copy() if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2RGB))
+    if det is not None:
+        for (u, v), i in zip(det.pixels, det.ids, strict=True):
+            cv2.circle(out, (round(u), round(v)), 4, (0, 220, 0), 1, cv2.LINE_AA)
+            cv2.putText(out, str(int(i)), (round(u) + 4, round(v) - 4), cv2.FONT_HERSHEY_PLAIN, 0.7,
+                        (0, 160, 0), 1, cv2.LINE_AA)
+        if reprojected is not None:
+            for u, v in reprojected:
+                cv2.drawMarker(out, (round(u), round(v)), (230, 0, 0), cv2.MARKER_CROSS, 6, 1)
+    if label:
+        cv2.rectangle(out, (0, 0), (out.shape[1], 18), (0, 0, 0), -1)
+        cv2.putText(out, label, (4, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (255, 255, 255), 1, cv2.LINE_AA)
+    return out
+
+
+def reproject(det: Detection, world_from_board: FloatArray, world_from_camera: FloatArray, K: FloatArray,
+              dist: FloatArray | None = None) -> FloatArray:
+    T_cw = invert_pose(world_from_camera)
+    pts = _to_world(world_from_board, det.object_points)
+    rv = cv2.Rodrigues(T_cw[:3, :3])[0]
+    proj, _ = cv2.projectPoints(pts, rv, T_cw[:3, 3], K, np.zeros(5) if dist is None else dist)
+    return proj.reshape(-1, 2)
+
+
+def pose_error(a: FloatArray, b: FloatArray) -> tuple[float, float]:
+    """Translation (m) and rotation (deg) between two 4x4 poses."""
+    dR = a[:3, :3].T @ b[:3, :3]
+    ang = float(np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1.0, 1.0))))
+    return float(np.linalg.norm(a[:3, 3] - b[:3, 3])), ang

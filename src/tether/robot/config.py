@@ -1,0 +1,372 @@
+"""The cell file: one TOML that says which robot, cameras, calibration, workspace, home pose, speed
+limits and task library make up a real robot cell.
+
+A bad file raises :class:`~tether.errors.ConfigError` whose message starts with the dotted path of
+the offending field (``robot.home: must be a list of 7 numbers``), as the scene config does.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tether.errors import ConfigError
+from tether.world import Workspace
+
+CONTROL_MODES = ("waypoint", "impedance")
+CAMERA_DRIVERS = ("realsense", "opencv")
+ROBOT_MODELS = ("fr3", "panda")
+INTRINSICS_SOURCES = ("factory", "calibration")
+ARM_MAX_SPEED = 1.7  # m/s: the Franka's Cartesian translation limit
+
+# Joint limits (rad) from Franka's datasheets; the margin in the cell file is kept inside them.
+JOINT_LIMITS: dict[str, tuple[tuple[float, float], ...]] = {
+    "panda": ((-2.8973, 2.8973), (-1.7628, 1.7628), (-2.8973, 2.8973), (-3.0718, -0.0698),
+              (-2.8973, 2.8973), (-0.0175, 3.7525), (-2.8973, 2.8973)),
+    "fr3": ((-2.7437, 2.7437), (-1.7837, 1.7837), (-2.9007, 2.9007), (-3.0421, -0.1518),
+            (-2.8065, 2.8065), (0.5445, 4.5169), (-3.0159, 3.0159)),
+}
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    open_width: float = 0.08  # m
+    grasp_width: float = 0.0  # m: the width a grasp aims for (0: whatever is between the fingers)
+    grasp_force: float = 20.0  # N
+    speed: float = 0.1  # m/s
+    epsilon_inner: float = 0.08  # m: a grasp succeeds anywhere in [width - inner, width + outer]
+    epsilon_outer: float = 0.08
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    ip: str
+    model: str = "fr3"
+    home: tuple[float, ...] = (0.0, -0.6, 0.0, -2.3, 0.0, 1.7, 0.785)  # joint positions, rad
+    control: str = "impedance"  # 15 Hz targets as Cartesian impedance references, or waypoint motions
+    dynamics_factor: float = 0.3  # fraction of the arm's velocity/acceleration/jerk limits
+    joint_margin: float = 0.1  # rad kept from every joint limit
+    collision_torque: tuple[float, ...] = (20.0,) * 7  # Nm: the arm's reflex threshold per joint
+    collision_force: tuple[float, ...] = (30.0,) * 6  # N, Nm: the TCP wrench reflex threshold
+    realtime: bool = True  # False only for simulators and kernels without PREEMPT_RT
+    gripper: GripperConfig | None = field(default_factory=GripperConfig)
+
+    @property
+    def joint_limits(self) -> np.ndarray:
+        return np.asarray(JOINT_LIMITS[self.model], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class SpeedLimits:
+    max_speed: float = 0.5  # m/s of the TCP between plan steps
+    max_rotation_speed: float = 1.5  # rad/s
+    max_start_distance: float = 0.05  # m from the current TCP to a plan's first action
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    name: str
+    driver: str
+    width: int
+    height: int
+    fps: int = 30
+    serial: str | None = None  # realsense: which device
+    playback: Path | None = None  # realsense: a recording played instead of a device
+    source: str | int | None = None  # opencv: device index, path or URL
+    intrinsics: str = "factory"  # realsense: factory K, or the calibration file's K
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    robot: RobotConfig
+    cameras: dict[str, CameraConfig]
+    calibration: Path | None
+    workspace: Workspace
+    limits: SpeedLimits
+    control_hz: int = 15
+    task_library: Path | None = None
+    sync_tolerance: float = 0.02  # s: frames of one observation must be this close in time
+    source: str = "<dict>"
+
+
+# --- parsing helpers ---------------------------------------------------------------------------
+
+
+def _table(d: Any, path: str) -> dict[str, Any]:
+    if not isinstance(d, dict):
+        raise ConfigError(f"{path}: must be a table, got {type(d).__name__}")
+    return d
+
+
+def _unknown(d: dict[str, Any], allowed: set[str], path: str) -> None:
+    extra = sorted(set(d) - allowed)
+    if extra:
+        where = f"{path}.{extra[0]}" if path else extra[0]
+        raise ConfigError(f"{where}: unknown field (allowed: {', '.join(sorted(allowed))})")
+
+
+def _req(d: dict[str, Any], key: str, path: str) -> Any:
+    if key not in d:
+        raise ConfigError(f"{path}.{key}: missing required field" if path else f"{key}: missing required field")
+    return d[key]
+
+
+def _num(v: Any, path: str, *, positive: bool = False, lo: float | None = None) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ConfigError(f"{path}: must be a number, got {v!r}")
+    v = float(v)
+    if positive and v <= 0:
+        raise ConfigError(f"{path}: must be > 0, got {v}")
+    if lo is not None and v < lo:
+        raise ConfigError(f"{path}: must be >= {lo}, got {v}")
+    return v
+
+
+def _int(v: Any, path: str, lo: int = 1) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+        raise ConfigError(f"{path}: must be an integer >= {lo}, got {v!r}")
+    return v
+
+
+def _vec(v: Any, n: int, path: str, *, positive: bool = False) -> tuple[float, ...]:
+    if not isinstance(v, list | tuple) or len(v) != n:
+        raise ConfigError(f"{path}: must be a list of {n} numbers, got {v!r}")
+    return tuple(_num(x, f"{path}[{i}]", positive=positive) for i, x in enumerate(v))
+
+
+def _scalar_or_vec(v: Any, n: int, path: str) -> tuple[float, ...]:
+    if isinstance(v, int | float) and not isinstance(v, bool):
+        return (_num(v, path, positive=True),) * n
+    return _vec(v, n, path, positive=True)
+
+
+def _choice(v: Any, options: tuple[str, ...], path: str) -> str:
+    if v not in options:
+        raise ConfigError(f"{path}: must be one of {', '.join(options)}; got {v!r}")
+    return str(v)
+
+
+def _path(v: Any, base: Path, what: str) -> Path:
+    if not isinstance(v, str) or not v:
+        raise ConfigError(f"{what}: must be a file path, got {v!r}")
+    p = Path(v).expanduser()
+    return p if p.is_absolute() else base / p
+
+
+def _parse_gripper(d: dict[str, Any]) -> GripperConfig:
+    p = "gripper"
+    _unknown(d, {"open_width", "grasp_width", "grasp_force", "speed", "epsilon_inner", "epsilon_outer"}, p)
+    g = GripperConfig()
+    vals = {k: _num(d.get(k, getattr(g, k)), f"{p}.{k}", lo=0.0) for k in
+            ("open_width", "grasp_width", "grasp_force", "speed", "epsilon_inner", "epsilon_outer")}
+    for k in ("open_width", "grasp_force", "speed"):
+        if vals[k] <= 0:
+            raise ConfigError(f"{p}.{k}: must be > 0, got {vals[k]}")
+    if vals["open_width"] > 0.08 or vals["grasp_width"] >= vals["open_width"]:
+        raise ConfigError(f"{p}: need grasp_width < open_width <= 0.08 m, got {vals['grasp_width']} and "
+                          f"{vals['open_width']}")
+    if vals["grasp_force"] > 70:
+        raise ConfigError(f"{p}.grasp_force: the Franka Hand's continuous force is at most 70 N, got "
+                          f"{vals['grasp_force']}")
+    return GripperConfig(**vals)
+
+
+def _parse_robot(d: dict[str, Any], gripper: GripperConfig | None) -> RobotConfig:
+    p = "robot"
+    _unknown(d, {"ip", "model", "home", "control", "dynamics_factor", "joint_margin", "collision_torque",
+                 "collision_force", "realtime"}, p)
+    ip = _req(d, "ip", p)
+    if not isinstance(ip, str) or not ip:
+        raise ConfigError(f"{p}.ip: must be the robot's address as a string, got {ip!r}")
+    try:
+        ipaddress.ip_address(ip)
+    except ValueError:
+        if not all(part.isalnum() or "-" in part for part in ip.split(".")):
+            raise ConfigError(f"{p}.ip: not an IP address or host name: {ip!r}") from None
+    model = _choice(d.get("model", "fr3"), ROBOT_MODELS, f"{p}.model")
+    defaults = RobotConfig(ip=ip)
+    home = _vec(d.get("home", list(defaults.home)), 7, f"{p}.home")
+    margin = _num(d.get("joint_margin", defaults.joint_margin), f"{p}.joint_margin", lo=0.0)
+    limits = np.asarray(JOINT_LIMITS[model])
+    for i, q in enumerate(home):
+        lo, hi = limits[i]
+        if not lo + margin <= q <= hi - margin:
+            raise ConfigError(f"{p}.home[{i}]: {q} rad is not within joint {i + 1}'s limits "
+                              f"[{lo}, {hi}] less the {margin} rad margin ({model})")
+    factor = _num(d.get("dynamics_factor", defaults.dynamics_factor), f"{p}.dynamics_factor", positive=True)
+    if factor > 1:
+        raise ConfigError(f"{p}.dynamics_factor: must be in (0, 1], got {factor}")
+    realtime = d.get("realtime", True)
+    if not isinstance(realtime, bool):
+        raise ConfigError(f"{p}.realtime: must be true or false, got {realtime!r}")
+    return RobotConfig(
+        ip=ip, model=model, home=home,
+        control=_choice(d.get("control", defaults.control), CONTROL_MODES, f"{p}.control"),
+        dynamics_factor=factor, joint_margin=margin,
+        collision_torque=_scalar_or_vec(d.get("collision_torque", 20.0), 7, f"{p}.collision_torque"),
+        collision_force=_scalar_or_vec(d.get("collision_force", 30.0), 6, f"{p}.collision_force"),
+        realtime=realtime, gripper=gripper,
+    )
+
+
+def _parse_camera(name: str, d: Any, base: Path) -> CameraConfig:
+    p = f"cameras.{name}"
+    d = _table(d, p)
+    _unknown(d, {"driver", "serial", "playback", "source", "width", "height", "fps", "intrinsics"}, p)
+    driver = _choice(_req(d, "driver", p), CAMERA_DRIVERS, f"{p}.driver")
+    width, height = _int(_req(d, "width", p), f"{p}.width", 16), _int(_req(d, "height", p), f"{p}.height", 16)
+    if width % 2 or height % 2:
+        raise ConfigError(f"{p}: width and height must be even (video encoding), got {width}x{height}")
+    serial = d.get("serial")
+    if serial is not None and (not isinstance(serial, str) or not serial):
+        raise ConfigError(f"{p}.serial: must be the device's serial number as a string, got {serial!r}")
+    playback = _path(d["playback"], base, f"{p}.playback") if "playback" in d else None
+    source = d.get("source")
+    if driver == "realsense":
+        if serial is None and playback is None:
+            raise ConfigError(f"{p}: a realsense camera needs a serial (or a playback recording)")
+        if source is not None:
+            raise ConfigError(f"{p}.source: only for opencv cameras; realsense cameras are chosen by serial")
+    else:
+        if source is None:
+            raise ConfigError(f"{p}.source: missing required field (an opencv device index, file or URL)")
+        if isinstance(source, bool) or not isinstance(source, int | str):
+            raise ConfigError(f"{p}.source: must be a device index or a path/URL, got {source!r}")
+        if isinstance(source, str) and "://" not in source and not source.startswith("/dev/"):
+            source = str(_path(source, base, f"{p}.source"))
+        if serial is not None or playback is not None:
+            raise ConfigError(f"{p}: serial and playback are for realsense cameras")
+    intrinsics = _choice(d.get("intrinsics", "factory" if driver == "realsense" else "calibration"),
+                         INTRINSICS_SOURCES, f"{p}.intrinsics")
+    if driver == "opencv" and intrinsics == "factory":
+        raise ConfigError(f"{p}.intrinsics: opencv cameras have no factory intrinsics; use 'calibration'")
+    return CameraConfig(name=name, driver=driver, width=width, height=height,
+                        fps=_int(d.get("fps", 30), f"{p}.fps"), serial=serial, playback=playback,
+                        source=source, intrinsics=intrinsics)
+
+
+def parse_cell_config(data: dict[str, Any], source: str = "<dict>", base: Path | None = None) -> CellConfig:
+    """Validate a parsed cell TOML; relative paths are resolved against ``base``."""
+    base = base or Path.cwd()
+    data = _table(data, "<root>")
+    _unknown(data, {"robot", "gripper", "cameras", "calibration", "workspace", "limits", "control", "tasks"}, "")
+    gripper = _parse_gripper(_table(data["gripper"], "gripper")) if "gripper" in data else GripperConfig()
+    robot = _parse_robot(_table(_req(data, "robot", ""), "robot"), gripper)
+
+    cams = _table(_req(data, "cameras", ""), "cameras")
+    cameras = {name: _parse_camera(name, cd, base) for name, cd in cams.items()}
+    if len(cameras) < 2:
+        raise ConfigError("cameras: tether needs two calibrated static cameras, got "
+                          f"{len(cameras)}")
+    serials = [c.serial for c in cameras.values() if c.serial]
+    if len(set(serials)) != len(serials):
+        raise ConfigError(f"cameras: two cameras share a serial ({', '.join(serials)})")
+
+    calibration = None
+    if "calibration" in data:
+        cal = _table(data["calibration"], "calibration")
+        _unknown(cal, {"file"}, "calibration")
+        calibration = _path(_req(cal, "file", "calibration"), base, "calibration.file")
+
+    ws = _table(_req(data, "workspace", ""), "workspace")
+    _unknown(ws, {"min", "max"}, "workspace")
+    wmin = _vec(_req(ws, "min", "workspace"), 3, "workspace.min")
+    wmax = _vec(_req(ws, "max", "workspace"), 3, "workspace.max")
+    for i, (a, b) in enumerate(zip(wmin, wmax, strict=True)):
+        if a >= b:
+            raise ConfigError(f"workspace.min[{i}]: must be below workspace.max[{i}] ({a} >= {b})")
+
+    lim = _table(data.get("limits", {}), "limits")
+    _unknown(lim, {"max_speed", "max_rotation_speed", "max_start_distance"}, "limits")
+    d = SpeedLimits()
+    limits = SpeedLimits(
+        max_speed=_num(lim.get("max_speed", d.max_speed), "limits.max_speed", positive=True),
+        max_rotation_speed=_num(lim.get("max_rotation_speed", d.max_rotation_speed),
+                                "limits.max_rotation_speed", positive=True),
+        max_start_distance=_num(lim.get("max_start_distance", d.max_start_distance),
+                                "limits.max_start_distance", positive=True),
+    )
+    reach = robot.dynamics_factor * ARM_MAX_SPEED
+    if limits.max_speed > reach:
+        raise ConfigError(f"limits.max_speed: {limits.max_speed} m/s is more than the arm can follow at "
+                          f"robot.dynamics_factor = {robot.dynamics_factor} ({reach:.2f} m/s of the arm's "
+                          f"{ARM_MAX_SPEED} m/s); lower the limit or raise the factor")
+
+    ctl = _table(data.get("control", {}), "control")
+    _unknown(ctl, {"hz", "sync_tolerance"}, "control")
+    hz = _int(ctl.get("hz", 15), "control.hz")
+    tol = _num(ctl.get("sync_tolerance", 0.02), "control.sync_tolerance", positive=True)
+
+    library = None
+    if "tasks" in data:
+        t = _table(data["tasks"], "tasks")
+        _unknown(t, {"library"}, "tasks")
+        library = _path(_req(t, "library", "tasks"), base, "tasks.library")
+
+    return CellConfig(robot=robot, cameras=cameras, calibration=calibration,
+                      workspace=Workspace(wmin, wmax), limits=limits, control_hz=hz,  # type: ignore[arg-type]
+                      task_library=library, sync_tolerance=tol, source=source)
+
+
+def load_cell_config(path: str | Path) -> CellConfig:
+    """Load and validate a cell file; paths inside it are relative to the file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"cell config not found: {p}")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
+    return parse_cell_config(data, source=str(p), base=p.resolve().parent)
+
+
+EXAMPLE_CELL = """\
+# A tether robot cell: a Franka arm, two static cameras, their calibration and the limits plans obey.
+# Units: metres, radians, seconds. Positions are in the robot base frame.
+
+[robot]
+ip = "172.16.0.2"              # the arm's FCI address (Desk: Settings > Network)
+model = "fr3"                  # fr3 or panda: which joint limits apply
+home = [0.0, -0.6, 0.0, -2.3, 0.0, 1.7, 0.785]
+control = "impedance"          # impedance (torque, smooth) or waypoint (position motion generator)
+dynamics_factor = 0.3          # fraction of the arm's velocity/acceleration/jerk limits
+joint_margin = 0.1             # rad kept from every joint limit
+collision_torque = 20.0        # Nm, reflex threshold (one value or seven)
+collision_force = 30.0         # N, reflex threshold on the TCP wrench (one value or six)
+
+[gripper]
+open_width = 0.08
+grasp_force = 20.0             # N
+speed = 0.1                    # m/s
+
+[cameras.left]
+driver = "realsense"
+serial = "000000000001"        # `tether robot check` lists the serials it finds
+width = 640
+height = 480
+fps = 30
+
+[cameras.right]
+driver = "realsense"
+serial = "000000000002"
+width = 640
+height = 480
+fps = 30
+
+[calibration]
+file = "calibration.json"      # written by `tether calibrate extrinsics`
+
+[workspace]
+min = [0.2, -0.6, -0.02]
+max = [1.0, 0.6, 0.8]
+
+[limits]
+max_speed = 0.5                # m/s
+max_rotation_speed = 1.5       # rad/s
+max_start_distance = 0.05      # m between the arm and a plan's first pose
+"""

@@ -1,0 +1,449 @@
+"""``FrankaWorld``: a Franka arm (through franky, i.e. libfranka) and calibrated cameras as a
+:class:`tether.world.World`.
+
+A plan is streamed at the cell's control rate: each 15 Hz action becomes the next target of the
+arm's own motion generator (``control = "waypoint"``: an asynchronous Cartesian motion that takes
+over from the previous one) or the reference of a Cartesian impedance controller
+(``control = "impedance"``). The loop is paced on the robot's clock, so a slow simulator slows the
+plan down instead of skipping targets. Before anything moves the plan must pass the cell's checks
+(workspace, linear and angular speed, distance from the arm, predicted joint margins); while it
+moves, a reflex or any other fault the arm reports, or a joint closing in on its limit, stops the
+arm where it is and the outcome is marked aborted. The gripper is left as it was, so a held object
+is not dropped.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tether.episode import Episode
+from tether.geometry import CameraCalibration
+from tether.robot.config import CellConfig
+from tether.robot.safety import JointGuard, check_plan
+from tether.rotations import matrix_to_quat, quat_to_matrix, to_rotation
+from tether.world import Observation, Outcome, Recording, RobotState, Workspace, WorldError
+
+FloatArray = NDArray[np.float64]
+
+IMPEDANCE_STIFFNESS = (2000.0, 150.0)  # N/m and Nm/rad for control = "impedance"
+SETTLE_TIMEOUT = 3.0  # s (robot clock) to reach the last target after the last tick
+MAX_PLANNER_RETRIES = 10
+
+
+def _planner_failure(exc: BaseException) -> bool:
+    return "Motion planner failed" in str(exc)
+
+
+def pose_matrix(position: ArrayLike, quat_wxyz: ArrayLike) -> FloatArray:
+    T = np.eye(4)
+    T[:3, :3] = quat_to_matrix(quat_wxyz)
+    T[:3, 3] = np.asarray(position, dtype=np.float64)
+    return T
+
+
+@dataclass
+class Tracking:
+    """How closely the arm followed the plan: at each tick, where the TCP was against the target
+    it had been sent one tick earlier, and where it settled against the last target."""
+
+    position_error: list[float] = field(default_factory=list)  # m
+    rotation_error: list[float] = field(default_factory=list)  # rad
+    final_position_error: float = float("nan")
+    final_rotation_error: float = float("nan")
+    late_ticks: int = 0  # ticks that started after their deadline (slow cameras, busy host)
+    planner_retries: int = 0  # waypoints re-sent after franky's online planner failed to join them
+
+    def summary(self) -> dict[str, float]:
+        p = np.asarray(self.position_error) * 1000
+        r = np.degrees(np.asarray(self.rotation_error))
+        return {
+            "ticks": int(p.size),
+            "mean_mm": float(p.mean()) if p.size else float("nan"),
+            "p95_mm": float(np.percentile(p, 95)) if p.size else float("nan"),
+            "max_mm": float(p.max()) if p.size else float("nan"),
+            "mean_deg": float(r.mean()) if r.size else float("nan"),
+            "max_deg": float(r.max()) if r.size else float("nan"),
+            "final_mm": float(self.final_position_error * 1000),
+            "final_deg": float(np.degrees(self.final_rotation_error)),
+            "late_ticks": self.late_ticks,
+            "planner_retries": self.planner_retries,
+        }
+
+
+class FrankaWorld:
+    """A real (or franky-sim) Franka cell. Not thread-safe."""
+
+    def __init__(self, cell: CellConfig, *, rig: Any = None,
+                 calibrations: dict[str, CameraCalibration] | None = None,
+                 log: Callable[[str], None] | None = None) -> None:
+        import franky
+
+        self._franky = franky
+        self.cell = cell
+        self._log = log or (lambda _m: None)
+        rc = cell.robot
+        realtime = franky.RealtimeConfig.Enforce if rc.realtime else franky.RealtimeConfig.Ignore
+        try:
+            self._robot = franky.Robot(rc.ip, relative_dynamics_factor=rc.dynamics_factor,
+                                       realtime_config=realtime)
+        except Exception as exc:  # franky raises its own NetworkException/RealtimeException types
+            raise WorldError(f"cannot connect to the Franka at {rc.ip}: {exc}") from exc
+        if self._robot.has_errors:
+            self._robot.recover_from_errors()
+        self._robot.set_collision_behavior(list(rc.collision_torque), list(rc.collision_force))
+        self._gripper = franky.Gripper(rc.ip) if rc.gripper is not None else None
+        self._gripper_closed = False
+        self._guard = JointGuard(rc.joint_limits, rc.joint_margin)
+        self._rig = rig
+        self._calibrations = dict(calibrations or {})
+        self._frames = itertools.count()
+        self.last_tracking: Tracking | None = None
+
+    # --- World properties --------------------------------------------------------------------
+
+    @property
+    def cameras(self) -> tuple[str, ...]:
+        return tuple(self._rig.names) if self._rig is not None else ()
+
+    @property
+    def workspace(self) -> Workspace:
+        return self.cell.workspace
+
+    @property
+    def control_hz(self) -> float:
+        return float(self.cell.control_hz)
+
+    @property
+    def robot(self) -> Any:
+        """The franky robot (for tools such as ``tether robot check``)."""
+        return self._robot
+
+    @property
+    def gripper(self) -> Any:
+        return self._gripper
+
+    # --- state -------------------------------------------------------------------------------
+
+    def clock(self) -> float:
+        """Seconds on the robot's clock (1 kHz state messages)."""
+        return float(self._robot.state.time.to_sec())
+
+    def tcp_matrix(self) -> FloatArray:
+        return np.asarray(self._robot.current_cartesian_state.pose.end_effector_pose.matrix, dtype=np.float64)
+
+    def joint_positions(self) -> FloatArray:
+        return np.asarray(self._robot.current_joint_positions, dtype=np.float64).reshape(7)
+
+    def robot_state(self) -> RobotState:
+        T = self.tcp_matrix()
+        width = float(self._gripper.width) if self._gripper is not None else 0.0
+        return RobotState(tcp_position=T[:3, 3].copy(), tcp_quat=matrix_to_quat(T[:3, :3]),
+                          gripper_width=width, gripper_closed=self._gripper_closed,
+                          joint_positions=self.joint_positions())
+
+    def calibrations(self) -> dict[str, CameraCalibration]:
+        return dict(self._calibrations)
+
+    def observe(self, cameras: Sequence[str] | None = None) -> Observation:
+        names = list(cameras) if cameras is not None else list(self.cameras)
+        unknown = [c for c in names if c not in self.cameras]
+        if unknown:
+            raise WorldError(f"unknown camera {unknown[0]!r}; this cell has {', '.join(self.cameras) or 'none'}")
+        images: dict[str, NDArray[np.uint8]] = {}
+        if names:
+            images = dict(self._rig.capture(names).images)
+        calib = {c: self._calibrations[c] for c in names if c in self._calibrations}
+        return Observation(images=images, calibrations=calib, robot=self.robot_state(),
+                           timestamp=self.clock(), frame_id=f"franka-{next(self._frames)}")
+
+    # --- safety ------------------------------------------------------------------------------
+
+    def predicted_joints(self, actions: FloatArray, iterations: int = 30) -> FloatArray:
+        """Joint positions the arm would pass through, by damped least-squares IK on the arm's own
+        kinematic model from the current configuration (one solve per action, warm-started)."""
+        f = self._franky
+        state = self._robot.state
+        model = self._robot.model
+        q = self.joint_positions()
+        out = np.empty((len(actions), 7))
+        for i, a in enumerate(actions):
+            target = pose_matrix(a[:3], a[3:7])
+            for _ in range(iterations):
+                T = np.asarray(model.pose(f.Frame.EndEffector, q, state.F_T_EE, state.EE_T_K).matrix)
+                dp = target[:3, 3] - T[:3, 3]
+                dr = (to_rotation(matrix_to_quat(target[:3, :3])) *
+                      to_rotation(matrix_to_quat(T[:3, :3])).inv()).as_rotvec()
+                err = np.r_[dp, dr]
+                if np.linalg.norm(dp) < 1e-5 and np.linalg.norm(dr) < 1e-4:
+                    break
+                J = np.asarray(model.zero_jacobian(f.Frame.EndEffector, q, state.F_T_EE, state.EE_T_K))
+                q = q + J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), err)
+            out[i] = q
+        return out
+
+    def check(self, actions: ArrayLike) -> FloatArray:
+        """Every check a plan must pass before the arm moves; raises :class:`WorldError` naming the
+        first problem, returns the actions as an array otherwise."""
+        if self._robot.has_errors:
+            raise WorldError("the arm reports errors from an earlier fault; call go_home() (which "
+                             "recovers) once the cause is cleared")
+        T = self.tcp_matrix()
+        a, why = check_plan(actions, self.workspace, self.control_hz, self.cell.limits, T[:3, 3])
+        if why is None:
+            q = self.predicted_joints(a)
+            for i, qi in enumerate(q):
+                why = self._guard.problem(qi, what=f"plan step {i}: ")
+                if why:
+                    break
+        if why is not None:
+            raise WorldError(f"plan refused before any motion: {why}")
+        return a
+
+    # --- motion ------------------------------------------------------------------------------
+
+    def _affine(self, action: FloatArray) -> Any:
+        return self._franky.Affine(pose_matrix(action[:3], action[3:7]))
+
+    def _command_gripper(self, close: bool) -> None:
+        if self._gripper is None or close == self._gripper_closed:
+            return
+        g = self.cell.robot.gripper
+        assert g is not None
+        if close:
+            self._gripper.grasp_async(g.grasp_width, g.speed, g.grasp_force, epsilon_inner=g.epsilon_inner,
+                                      epsilon_outer=g.epsilon_outer)
+        else:
+            self._gripper.move_async(g.open_width, g.speed)
+        self._gripper_closed = close
+
+    def _halt(self) -> None:
+        """Stop whatever motion runs and swallow the exception the stop itself raises."""
+        f = self._franky
+        try:
+            if self._robot.is_in_control:
+                self._robot.stop()
+        except Exception as exc:  # a robot in reflex refuses the stop command; it is halted already
+            self._log(f"stop: {exc}")
+        try:
+            self._robot.join_motion(timeout=2.0)
+        except (f.ControlException, f.CommandException, f.InvalidOperationException, RuntimeError):
+            pass
+
+    def _fault(self, exc: BaseException) -> str:
+        return f"the arm stopped: {type(exc).__name__}: {exc}"
+
+    def execute(self, actions: ArrayLike, *, record: Recording | None = None,
+                on_step: Callable[[int], None] | None = None) -> Outcome:
+        a = self.check(actions)
+        f = self._franky
+        dt = 1.0 / self.control_hz
+        impedance = self.cell.robot.control == "impedance"
+        frames: dict[str, list[NDArray[np.uint8]]] = {c: [] for c in self.cameras}
+        states: list[FloatArray] = []
+        rows: list[FloatArray] = []
+        calib = self.calibrations() if record else {}
+        track = Tracking()
+        reason: str | None = None
+        motion = None
+        faults = (f.ControlException, f.CommandException, f.NetworkException, f.InvalidOperationException,
+                  RuntimeError)
+
+        def observe() -> None:
+            if record is not None:
+                obs = self.observe()
+                for c, img in obs.images.items():
+                    frames[c].append(img)
+                states.append(obs.robot.vector())
+
+        t0 = self.clock()
+        steps = 0
+        try:
+            if impedance:
+                kt, kr = IMPEDANCE_STIFFNESS
+                limits = self.cell.robot.joint_limits
+                m = self.cell.robot.joint_margin / 2
+                motion = f.CartesianImpedanceTrackingMotion(
+                    translational_stiffness=kt, rotational_stiffness=kr,
+                    lower_joint_limits=limits[:, 0] + m, upper_joint_limits=limits[:, 1] - m)
+                motion.set_reference(f.CartesianReference(target=f.Affine(self.tcp_matrix())))
+                self._robot.move(motion, asynchronous=True)
+            for i, act in enumerate(a):
+                observe()
+                rows.append(act)
+                if impedance:
+                    nxt = a[i + 1] if i + 1 < len(a) else act
+                    v = (nxt[:3] - act[:3]) / dt if i + 1 < len(a) else np.zeros(3)
+                    motion.set_reference(f.CartesianReference(self._affine(act), f.Twist(v, np.zeros(3))))
+                else:
+                    self._send_waypoint(act, track)
+                self._command_gripper(bool(act[7] >= 0.5))
+                steps = i + 1
+                if on_step is not None:
+                    on_step(i)
+                deadline = t0 + (i + 1) * dt
+                if self.clock() > deadline:
+                    track.late_ticks += 1
+                while self.clock() < deadline:
+                    self._poll(act, track, impedance)
+                    time.sleep(0.001)
+                self._poll(act, track, impedance)
+                if self._robot.has_errors:
+                    raise f.ControlException("the arm reports errors")
+                q = self.joint_positions()
+                why = self._guard.problem(q, measured=True, what=f"step {i}: ")
+                if why:
+                    reason = f"stopped: {why}"
+                    break
+                self._track(track, act)
+            if reason is None:
+                if impedance:
+                    end = self.clock() + 0.5
+                    while self.clock() < end:
+                        self._robot.poll_motion()
+                        time.sleep(0.002)
+                    self._halt()
+                else:
+                    for _ in range(3):
+                        try:
+                            if not self._robot.join_motion(timeout=SETTLE_TIMEOUT):
+                                self._halt()  # still chasing the last target: stop it where it is
+                            break
+                        except RuntimeError as exc:
+                            if not _planner_failure(exc):
+                                raise
+                            self._send_waypoint(a[-1], track)
+                T = self.tcp_matrix()
+                track.final_position_error = float(np.linalg.norm(T[:3, 3] - a[-1, :3]))
+                track.final_rotation_error = float((to_rotation(a[-1, 3:7]).inv() *
+                                                    to_rotation(matrix_to_quat(T[:3, :3]))).magnitude())
+        except faults as exc:
+            reason = self._fault(exc)
+        if reason is not None:
+            self._halt()
+            self._log(reason)
+        self.last_tracking = track
+        seconds = self.clock() - t0
+        observe()
+        episode = None
+        if record is not None:
+            rows.append(self.robot_state().hold_action() if reason else rows[-1])
+            meta = {**dict(record.metadata), "world": "franka", "robot": self.cell.robot.model,
+                    "control": self.cell.robot.control, "tracking": track.summary(),
+                    "aborted": reason is not None}
+            if reason:
+                meta["abort_reason"] = reason
+            episode = Episode(task=record.task, instruction=record.instruction, fps=int(self.control_hz),
+                              frames={c: np.stack(v) for c, v in frames.items()}, actions=np.array(rows),
+                              state=np.array(states), calibration=calib, success=False, metadata=meta)
+        return Outcome(episode=episode, steps=steps, seconds=seconds, aborted=reason is not None, reason=reason)
+
+    def _send_waypoint(self, act: FloatArray, track: Tracking) -> None:
+        f = self._franky
+        motion = f.CartesianMotion(f.RobotPose(self._affine(act)), f.ReferenceType.Absolute)
+        try:
+            self._robot.move(motion, asynchronous=True)
+        except RuntimeError as exc:
+            if not _planner_failure(exc):
+                raise
+            track.planner_retries += 1
+            self._robot.move(motion, asynchronous=True)
+
+    def _poll(self, act: FloatArray, track: Tracking, impedance: bool) -> None:
+        """Raise what the running motion raised; a waypoint the trajectory planner could not join
+        (franky's online planner, not a fault of the arm) is sent again from where the arm is."""
+        try:
+            self._robot.poll_motion()
+        except RuntimeError as exc:
+            if impedance or not _planner_failure(exc) or track.planner_retries >= MAX_PLANNER_RETRIES:
+                raise
+            track.planner_retries += 1
+            self._log(f"re-sending a waypoint after: {exc}")
+            self._send_waypoint(act, track)
+
+    def _track(self, track: Tracking, act: FloatArray) -> None:
+        T = self.tcp_matrix()
+        track.position_error.append(float(np.linalg.norm(T[:3, 3] - act[:3])))
+        track.rotation_error.append(float((to_rotation(act[3:7]).inv() *
+                                           to_rotation(matrix_to_quat(T[:3, :3]))).magnitude()))
+
+    def recover(self) -> bool:
+        """Clear the arm's error state (after a reflex) so it accepts motions again."""
+        return bool(self._robot.recover_from_errors())
+
+    def go_home(self) -> Outcome:
+        f = self._franky
+        t0 = self.clock()
+        self._halt()
+        if self._robot.has_errors:
+            self.recover()
+        self._command_gripper(False)
+        if self._gripper is not None:
+            g = self.cell.robot.gripper
+            assert g is not None
+            self._gripper.move(g.open_width, g.speed)
+        try:
+            self._robot.move(f.JointMotion(list(self.cell.robot.home)))
+        except (f.ControlException, f.CommandException, RuntimeError) as exc:
+            reason = self._fault(exc)
+            self._halt()
+            return Outcome(None, 0, self.clock() - t0, aborted=True, reason=reason)
+        self.settle()
+        return Outcome(None, 1, self.clock() - t0)
+
+    def settle(self, speed: float = 2e-3, timeout: float = 2.0) -> bool:
+        """Wait (robot clock) until every joint moves slower than ``speed`` rad/s for 50 ms."""
+        end = self.clock() + timeout
+        still_since = None
+        while (now := self.clock()) < end:
+            if float(np.abs(self._robot.current_joint_velocities).max()) < speed:
+                still_since = now if still_since is None else still_since
+                if now - still_since >= 0.05:
+                    return True
+            else:
+                still_since = None
+            time.sleep(0.002)
+        return False
+
+    def close(self) -> None:
+        if self._rig is not None:
+            self._rig.close()
+            self._rig = None
+
+    def __enter__(self) -> FrankaWorld:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def make_franka_world(cell: CellConfig, *, log: Callable[[str], None] | None = None,
+                      cameras: bool = True) -> FrankaWorld:
+    """The world a cell file describes: arm, gripper, cameras and their calibration.
+
+    This is the factory ``tether play --world franka`` uses. Cameras whose cell entry asks for
+    factory intrinsics get them from the device, with the extrinsics from the calibration file.
+    """
+    from tether.robot.calibfile import load_calibrations
+    from tether.robot.cameras import CameraRig
+
+    rig = CameraRig.from_cell(cell) if cameras else None
+    calibs: dict[str, CameraCalibration] = {}
+    if cell.calibration is not None and cell.calibration.is_file():
+        calibs = load_calibrations(cell.calibration)
+    elif cell.calibration is not None and log is not None:
+        log(f"no calibration file at {cell.calibration} yet: observations carry no calibration")
+    if rig is not None:
+        calibs = rig.merge_calibrations(calibs)
+    try:
+        return FrankaWorld(cell, rig=rig, calibrations=calibs, log=log)
+    except Exception:
+        if rig is not None:
+            rig.close()
+        raise
