@@ -20,7 +20,6 @@ import subprocess
 import sys
 import time
 import traceback
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -128,7 +127,7 @@ def main(workdir: Path, out: Path) -> None:
         results["plan"] = {"steps": len(plan), "waypoints": wp.tolist(), "shift": shift.tolist(),
                            "demo_steps": len(demo)}
 
-        def warped(control: str, record: bool, slow: int = 1) -> dict:
+        def warped(record: bool, slow: int = 1) -> dict:
             from tether.rotations import slerp_path
 
             world.go_home()
@@ -137,7 +136,6 @@ def main(workdir: Path, out: Path) -> None:
                 t, at = np.arange(len(plan)), np.linspace(0, len(plan) - 1, slow * (len(plan) - 1) + 1)
                 pos = np.stack([np.interp(at, t, plan[:, k]) for k in range(3)], 1)
                 run_plan = np.c_[pos, slerp_path(t, plan[:, 3:7], at), plan[np.round(at).astype(int), 7]]
-            world.cell = replace(cell, robot=replace(cell.robot, control=control))
             rec = Recording(demo.task, demo.instruction, {"source": "warped demo", "shift": shift.tolist()}) \
                 if record else None
             o = world.execute(run_plan, record=rec)
@@ -149,9 +147,8 @@ def main(workdir: Path, out: Path) -> None:
                 res["episode_len"] = len(o.episode)
             return res
 
-        run("warped_impedance", lambda: warped("impedance", True))
-        run("warped_waypoint_slow", lambda: warped("waypoint", False, slow=2))
-        world.cell = cell
+        run("warped", lambda: warped(True))
+        run("warped_half_speed", lambda: warped(False, slow=2))
 
         def fault() -> dict:
             world.go_home()
@@ -166,6 +163,7 @@ def main(workdir: Path, out: Path) -> None:
             q1 = world.joint_positions()
             time.sleep(0.5)
             drift = float(np.abs(world.joint_positions() - q1).max())
+            to_end = float(np.linalg.norm(world.robot_state().tcp_position - plan[-1, :3]))
             errors = bool(world.robot.has_errors)
             try:
                 world.execute(plan[:5])
@@ -173,7 +171,7 @@ def main(workdir: Path, out: Path) -> None:
             except WorldError:
                 refused_while_faulted = True
             res = {"aborted": o.aborted, "reason": o.reason, "steps": o.steps, "trip_at": trip_at,
-                   "drift_after_rad": drift, "has_errors": errors, "refused_while_faulted": refused_while_faulted}
+                   "drift_after_rad": drift, "tcp_to_plan_end_m": to_end, "has_errors": errors, "refused_while_faulted": refused_while_faulted}
             assert o.episode is not None
             res["episode_index"] = ds.append(o.episode)
             res["episode_len"] = len(o.episode)

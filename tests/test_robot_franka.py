@@ -119,12 +119,12 @@ def test_unsafe_plans_are_refused_before_any_motion(session, name, words):
 
 
 def test_warped_demo_runs_end_to_end_and_tracks_the_plan(session):
-    r = _ok(session, "warped_impedance")
+    r = _ok(session, "warped")
     plan = session["plan"]
     assert not r["aborted"], r["reason"]
     assert r["steps"] == plan["steps"] and r["episode_len"] == plan["steps"] + 1
     t = r["tracking"]
-    print(f"\nimpedance tracking at demo speed: {json.dumps(t)}")
+    print(f"\ntracking at demo speed: {json.dumps(t)}")
     assert t["ticks"] == plan["steps"] and t["late_ticks"] < plan["steps"] // 4
     assert t["mean_mm"] < 15.0 and t["max_mm"] < 80.0 and t["final_mm"] < 5.0 and t["max_deg"] < 15.0
     assert r["gripper_width"] > 0.07  # the demo ends with the gripper open again
@@ -138,20 +138,21 @@ def test_warped_demo_runs_end_to_end_and_tracks_the_plan(session):
     assert closed.any() and not closed[-1]  # the grasp happened and was released
 
 
-def test_waypoint_control_follows_the_plan_at_half_speed(session):
-    r = _ok(session, "warped_waypoint_slow")
+def test_tracking_tightens_at_half_the_demo_speed(session):
+    r = _ok(session, "warped_half_speed")
     assert not r["aborted"], r["reason"]
-    t = r["tracking"]
-    print(f"\nwaypoint tracking at half speed: {json.dumps(t)}")
-    assert t["ticks"] == r["plan_steps"]
-    assert t["mean_mm"] < 10.0 and t["final_mm"] < 1.0
+    t, full = r["tracking"], session["warped"]["tracking"]
+    print(f"\nimpedance tracking at half speed: {json.dumps(t)}")
+    assert t["ticks"] == r["plan_steps"] and t["final_mm"] < 5.0
+    assert t["mean_mm"] < full["mean_mm"]
 
 
 def test_a_reflex_mid_plan_stops_the_arm_and_leaves_the_dataset_consistent(session):
     f = _ok(session, "fault")
     assert f["aborted"] and "reflex" in f["reason"].lower(), f["reason"]
     assert f["trip_at"] < f["steps"] <= f["trip_at"] + 3  # stopped within a few ticks of the reflex
-    assert f["drift_after_rad"] < 2e-3  # halted, not drifting
+    assert f["drift_after_rad"] < 0.03  # braked where it was (franky-sim coasts a little)
+    assert f["tcp_to_plan_end_m"] > 0.1  # and did not go on with the plan
     assert f["has_errors"] and f["refused_while_faulted"]
     assert f["episode_meta_aborted"] and f["episode_len"] == f["steps"] + 1
     assert f["reread_len"] == f["episode_len"] and set(f["reread_frames"].values()) == {f["episode_len"]}

@@ -170,18 +170,16 @@ def extrinsics_from_known_boards(detections: Sequence[Detection], world_from_boa
     pts = np.vstack([_to_world(np.asarray(T, float), det.object_points)
                      for det, T in zip(detections, world_from_board, strict=True)])
     pix = np.vstack([det.pixels for det in detections])
-    # start from the first placement's own PnP, then refine over all corners
-    T_cb, _ = board_pose(detections[0], K, d)
-    T_cw = T_cb @ invert_pose(world_from_board[0])
-    rv, tv = cv2.Rodrigues(T_cw[:3, :3])[0], T_cw[:3, 3].copy()
-    rv, tv = cv2.solvePnPRefineLM(pts, pix, K, d, rv, tv)
-    T_cw = _pose(rv, tv)
-    per_view = []
+    # each placement's own PnP is a starting point; refine over all corners, keep the best fit
+    best: ExtrinsicsResult | None = None
     for det, T in zip(detections, world_from_board, strict=True):
-        proj, _ = cv2.projectPoints(_to_world(np.asarray(T, float), det.object_points), rv, tv, K, d)
-        per_view.append(_rms(proj.reshape(-1, 2), det.pixels))
-    proj, _ = cv2.projectPoints(pts, rv, tv, K, d)
-    return ExtrinsicsResult(invert_pose(T_cw), _rms(proj.reshape(-1, 2), pix), per_view, len(pix))
+        T_cb, _ = board_pose(det, K, d)
+        res = _refine(detections, [np.asarray(x, float) for x in world_from_board], K, d,
+                      np.asarray(T, float) @ invert_pose(T_cb))
+        if best is None or res.rms < best.rms:
+            best = res
+    assert best is not None and len(pts) == len(pix)
+    return best
 
 
 def hand_eye(detections: Sequence[Detection], base_from_gripper: Sequence[FloatArray], K: FloatArray,
@@ -198,20 +196,44 @@ def hand_eye(detections: Sequence[Detection], base_from_gripper: Sequence[FloatA
     board_cam = [invert_pose(T) for T in cam_board]  # OpenCV's "world to camera"
     gripper_base = [invert_pose(np.asarray(T, float)) for T in base_from_gripper]  # "base to gripper"
     R_cb, t_cb, R_bg, t_bg = cv2.calibrateRobotWorldHandEye(
-        [T[:3, :3] for T in board_cam], [T[:3, 3] for T in board_cam],
-        [T[:3, :3] for T in gripper_base], [T[:3, 3] for T in gripper_base],
+        [T[:3, :3] for T in board_cam], [T[:3, 3].reshape(3, 1) for T in board_cam],
+        [T[:3, :3] for T in gripper_base], [T[:3, 3].reshape(3, 1) for T in gripper_base],
         method=cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH)
     cam_from_base = np.eye(4)
     cam_from_base[:3, :3], cam_from_base[:3, 3] = R_cb, np.ravel(t_cb)
     board_from_gripper = np.eye(4)
     board_from_gripper[:3, :3], board_from_gripper[:3, 3] = R_bg, np.ravel(t_bg)
     gripper_from_board = invert_pose(board_from_gripper)
-    # refine jointly: corners in base coordinates through the arm's poses, one PnP for the camera
-    boards = [np.asarray(T, float) @ gripper_from_board for T in base_from_gripper]
-    init = invert_pose(cam_from_base)
-    res = _refine(detections, boards, K, d, init)
-    res.board_in_gripper = gripper_from_board
+    base_camera, gripper_board = _refine_hand_eye(detections, base_from_gripper, K, d,
+                                                  invert_pose(cam_from_base), gripper_from_board)
+    res = _refine(detections, [np.asarray(T, float) @ gripper_board for T in base_from_gripper], K, d,
+                  base_camera)
+    res.board_in_gripper = gripper_board
     return res
+
+
+def _refine_hand_eye(detections: Sequence[Detection], base_from_gripper: Sequence[FloatArray], K: FloatArray,
+                     d: FloatArray, base_camera: FloatArray, gripper_board: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Both unknowns of the closed-form solution refined together on the corners' reprojection."""
+    from scipy.optimize import least_squares
+
+    def unpack(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return _pose(x[0:3], x[3:6]), _pose(x[6:9], x[9:12])
+
+    def residuals(x: FloatArray) -> FloatArray:
+        cam_base, grip_board = unpack(x)
+        out = []
+        for det, T in zip(detections, base_from_gripper, strict=True):
+            P = _to_world(cam_base @ np.asarray(T, float) @ grip_board, det.object_points)
+            proj, _ = cv2.projectPoints(P, np.zeros(3), np.zeros(3), K, d)
+            out.append((proj.reshape(-1, 2) - det.pixels).ravel())
+        return np.concatenate(out)
+
+    cb, gb = invert_pose(base_camera), gripper_board
+    x0 = np.r_[cv2.Rodrigues(cb[:3, :3])[0].ravel(), cb[:3, 3], cv2.Rodrigues(gb[:3, :3])[0].ravel(), gb[:3, 3]]
+    sol = least_squares(residuals, x0, method="lm")
+    cam_base, grip_board = unpack(sol.x)
+    return invert_pose(cam_base), grip_board
 
 
 def _refine(detections: Sequence[Detection], world_from_board: Sequence[FloatArray], K: FloatArray,
@@ -219,7 +241,7 @@ def _refine(detections: Sequence[Detection], world_from_board: Sequence[FloatArr
     pts = np.vstack([_to_world(T, det.object_points) for det, T in zip(detections, world_from_board, strict=True)])
     pix = np.vstack([det.pixels for det in detections])
     T_cw = invert_pose(world_from_camera)
-    rv, tv = cv2.Rodrigues(T_cw[:3, :3])[0], T_cw[:3, 3].copy()
+    rv, tv = cv2.Rodrigues(T_cw[:3, :3])[0], T_cw[:3, 3].reshape(3, 1).copy()  # (3, 1): LM misreads (3,)
     rv, tv = cv2.solvePnPRefineLM(pts, pix, K, d, rv, tv)
     per_view = []
     for det, T in zip(detections, world_from_board, strict=True):

@@ -18,7 +18,6 @@ import numpy as np
 from tether.errors import ConfigError
 from tether.world import Workspace
 
-CONTROL_MODES = ("waypoint", "impedance")
 CAMERA_DRIVERS = ("realsense", "opencv")
 ROBOT_MODELS = ("fr3", "panda")
 INTRINSICS_SOURCES = ("factory", "calibration")
@@ -48,7 +47,6 @@ class RobotConfig:
     ip: str
     model: str = "fr3"
     home: tuple[float, ...] = (0.0, -0.6, 0.0, -2.3, 0.0, 1.7, 0.785)  # joint positions, rad
-    control: str = "impedance"  # 15 Hz targets as Cartesian impedance references, or waypoint motions
     dynamics_factor: float = 0.3  # fraction of the arm's velocity/acceleration/jerk limits
     joint_margin: float = 0.1  # rad kept from every joint limit
     collision_torque: tuple[float, ...] = (20.0,) * 7  # Nm: the arm's reflex threshold per joint
@@ -178,7 +176,7 @@ def _parse_gripper(d: dict[str, Any]) -> GripperConfig:
 
 def _parse_robot(d: dict[str, Any], gripper: GripperConfig | None) -> RobotConfig:
     p = "robot"
-    _unknown(d, {"ip", "model", "home", "control", "dynamics_factor", "joint_margin", "collision_torque",
+    _unknown(d, {"ip", "model", "home", "dynamics_factor", "joint_margin", "collision_torque",
                  "collision_force", "realtime"}, p)
     ip = _req(d, "ip", p)
     if not isinstance(ip, str) or not ip:
@@ -206,7 +204,6 @@ def _parse_robot(d: dict[str, Any], gripper: GripperConfig | None) -> RobotConfi
         raise ConfigError(f"{p}.realtime: must be true or false, got {realtime!r}")
     return RobotConfig(
         ip=ip, model=model, home=home,
-        control=_choice(d.get("control", defaults.control), CONTROL_MODES, f"{p}.control"),
         dynamics_factor=factor, joint_margin=margin,
         collision_torque=_scalar_or_vec(d.get("collision_torque", 20.0), 7, f"{p}.collision_torque"),
         collision_force=_scalar_or_vec(d.get("collision_force", 30.0), 6, f"{p}.collision_force"),
@@ -333,7 +330,6 @@ EXAMPLE_CELL = """\
 ip = "172.16.0.2"              # the arm's FCI address (Desk: Settings > Network)
 model = "fr3"                  # fr3 or panda: which joint limits apply
 home = [0.0, -0.6, 0.0, -2.3, 0.0, 1.7, 0.785]
-control = "impedance"          # impedance (torque, smooth) or waypoint (position motion generator)
 dynamics_factor = 0.3          # fraction of the arm's velocity/acceleration/jerk limits
 joint_margin = 0.1             # rad kept from every joint limit
 collision_torque = 20.0        # Nm, reflex threshold (one value or seven)

@@ -1,11 +1,10 @@
 """``FrankaWorld``: a Franka arm (through franky, i.e. libfranka) and calibrated cameras as a
 :class:`tether.world.World`.
 
-A plan is streamed at the cell's control rate: each 15 Hz action becomes the next target of the
-arm's own motion generator (``control = "waypoint"``: an asynchronous Cartesian motion that takes
-over from the previous one) or the reference of a Cartesian impedance controller
-(``control = "impedance"``). The loop is paced on the robot's clock, so a slow simulator slows the
-plan down instead of skipping targets. Before anything moves the plan must pass the cell's checks
+A plan is streamed at the cell's control rate: each 15 Hz action becomes the next reference (pose
+and feed-forward twist) of franky's Cartesian impedance tracking controller, with a nullspace pull
+towards the home posture so the elbow stays where the plan's IK check assumed. The loop is paced on
+the robot's clock, so a slow simulator slows the plan down instead of skipping targets. Before anything moves the plan must pass the cell's checks
 (workspace, linear and angular speed, distance from the arm, predicted joint margins); while it
 moves, a reflex or any other fault the arm reports, or a joint closing in on its limit, stops the
 arm where it is and the outcome is marked aborted. The gripper is left as it was, so a held object
@@ -32,13 +31,9 @@ from tether.world import Observation, Outcome, Recording, RobotState, Workspace,
 
 FloatArray = NDArray[np.float64]
 
-IMPEDANCE_STIFFNESS = (2000.0, 150.0)  # N/m and Nm/rad for control = "impedance"
-SETTLE_TIMEOUT = 3.0  # s (robot clock) to reach the last target after the last tick
-MAX_PLANNER_RETRIES = 10
-
-
-def _planner_failure(exc: BaseException) -> bool:
-    return "Motion planner failed" in str(exc)
+IMPEDANCE_STIFFNESS = (2000.0, 150.0)  # N/m and Nm/rad of the Cartesian impedance
+SETTLE_TIME = 0.5  # s (robot clock) the last target is held before the controller stops
+POSTURE_STIFFNESS = 10.0  # Nm/rad of the nullspace pull towards the home joints
 
 
 def pose_matrix(position: ArrayLike, quat_wxyz: ArrayLike) -> FloatArray:
@@ -58,7 +53,6 @@ class Tracking:
     final_position_error: float = float("nan")
     final_rotation_error: float = float("nan")
     late_ticks: int = 0  # ticks that started after their deadline (slow cameras, busy host)
-    planner_retries: int = 0  # waypoints re-sent after franky's online planner failed to join them
 
     def summary(self) -> dict[str, float]:
         p = np.asarray(self.position_error) * 1000
@@ -73,7 +67,6 @@ class Tracking:
             "final_mm": float(self.final_position_error * 1000),
             "final_deg": float(np.degrees(self.final_rotation_error)),
             "late_ticks": self.late_ticks,
-            "planner_retries": self.planner_retries,
         }
 
 
@@ -244,7 +237,6 @@ class FrankaWorld:
         a = self.check(actions)
         f = self._franky
         dt = 1.0 / self.control_hz
-        impedance = self.cell.robot.control == "impedance"
         frames: dict[str, list[NDArray[np.uint8]]] = {c: [] for c in self.cameras}
         states: list[FloatArray] = []
         rows: list[FloatArray] = []
@@ -265,24 +257,21 @@ class FrankaWorld:
         t0 = self.clock()
         steps = 0
         try:
-            if impedance:
-                kt, kr = IMPEDANCE_STIFFNESS
-                limits = self.cell.robot.joint_limits
-                m = self.cell.robot.joint_margin / 2
-                motion = f.CartesianImpedanceTrackingMotion(
-                    translational_stiffness=kt, rotational_stiffness=kr,
-                    lower_joint_limits=limits[:, 0] + m, upper_joint_limits=limits[:, 1] - m)
-                motion.set_reference(f.CartesianReference(target=f.Affine(self.tcp_matrix())))
-                self._robot.move(motion, asynchronous=True)
+            kt, kr = IMPEDANCE_STIFFNESS
+            limits = self.cell.robot.joint_limits
+            m = self.cell.robot.joint_margin / 2
+            motion = f.CartesianImpedanceTrackingMotion(
+                translational_stiffness=kt, rotational_stiffness=kr,
+                posture_task=f.PostureTask(np.asarray(self.cell.robot.home, float), POSTURE_STIFFNESS),
+                lower_joint_limits=limits[:, 0] + m, upper_joint_limits=limits[:, 1] - m)
+            motion.set_reference(f.CartesianReference(target=f.Affine(self.tcp_matrix())))
+            self._robot.move(motion, asynchronous=True)
             for i, act in enumerate(a):
                 observe()
                 rows.append(act)
-                if impedance:
-                    nxt = a[i + 1] if i + 1 < len(a) else act
-                    v = (nxt[:3] - act[:3]) / dt if i + 1 < len(a) else np.zeros(3)
-                    motion.set_reference(f.CartesianReference(self._affine(act), f.Twist(v, np.zeros(3))))
-                else:
-                    self._send_waypoint(act, track)
+                nxt = a[i + 1] if i + 1 < len(a) else act
+                v = (nxt[:3] - act[:3]) / dt
+                motion.set_reference(f.CartesianReference(self._affine(act), f.Twist(v, np.zeros(3))))
                 self._command_gripper(bool(act[7] >= 0.5))
                 steps = i + 1
                 if on_step is not None:
@@ -291,9 +280,9 @@ class FrankaWorld:
                 if self.clock() > deadline:
                     track.late_ticks += 1
                 while self.clock() < deadline:
-                    self._poll(act, track, impedance)
+                    self._robot.poll_motion()
                     time.sleep(0.001)
-                self._poll(act, track, impedance)
+                self._robot.poll_motion()
                 if self._robot.has_errors:
                     raise f.ControlException("the arm reports errors")
                 q = self.joint_positions()
@@ -303,22 +292,11 @@ class FrankaWorld:
                     break
                 self._track(track, act)
             if reason is None:
-                if impedance:
-                    end = self.clock() + 0.5
-                    while self.clock() < end:
-                        self._robot.poll_motion()
-                        time.sleep(0.002)
-                    self._halt()
-                else:
-                    for _ in range(3):
-                        try:
-                            if not self._robot.join_motion(timeout=SETTLE_TIMEOUT):
-                                self._halt()  # still chasing the last target: stop it where it is
-                            break
-                        except RuntimeError as exc:
-                            if not _planner_failure(exc):
-                                raise
-                            self._send_waypoint(a[-1], track)
+                end = self.clock() + SETTLE_TIME  # let the controller pull onto the last target
+                while self.clock() < end:
+                    self._robot.poll_motion()
+                    time.sleep(0.002)
+                self._halt()
                 T = self.tcp_matrix()
                 track.final_position_error = float(np.linalg.norm(T[:3, 3] - a[-1, :3]))
                 track.final_rotation_error = float((to_rotation(a[-1, 3:7]).inv() *
@@ -335,7 +313,7 @@ class FrankaWorld:
         if record is not None:
             rows.append(self.robot_state().hold_action() if reason else rows[-1])
             meta = {**dict(record.metadata), "world": "franka", "robot": self.cell.robot.model,
-                    "control": self.cell.robot.control, "tracking": track.summary(),
+                    "tracking": track.summary(),
                     "aborted": reason is not None}
             if reason:
                 meta["abort_reason"] = reason
@@ -343,29 +321,6 @@ class FrankaWorld:
                               frames={c: np.stack(v) for c, v in frames.items()}, actions=np.array(rows),
                               state=np.array(states), calibration=calib, success=False, metadata=meta)
         return Outcome(episode=episode, steps=steps, seconds=seconds, aborted=reason is not None, reason=reason)
-
-    def _send_waypoint(self, act: FloatArray, track: Tracking) -> None:
-        f = self._franky
-        motion = f.CartesianMotion(f.RobotPose(self._affine(act)), f.ReferenceType.Absolute)
-        try:
-            self._robot.move(motion, asynchronous=True)
-        except RuntimeError as exc:
-            if not _planner_failure(exc):
-                raise
-            track.planner_retries += 1
-            self._robot.move(motion, asynchronous=True)
-
-    def _poll(self, act: FloatArray, track: Tracking, impedance: bool) -> None:
-        """Raise what the running motion raised; a waypoint the trajectory planner could not join
-        (franky's online planner, not a fault of the arm) is sent again from where the arm is."""
-        try:
-            self._robot.poll_motion()
-        except RuntimeError as exc:
-            if impedance or not _planner_failure(exc) or track.planner_retries >= MAX_PLANNER_RETRIES:
-                raise
-            track.planner_retries += 1
-            self._log(f"re-sending a waypoint after: {exc}")
-            self._send_waypoint(act, track)
 
     def _track(self, track: Tracking, act: FloatArray) -> None:
         T = self.tcp_matrix()
