@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# Installs the Debian packages needed for headless MuJoCo rendering (EGL), only when missing.
+# Installs the Debian packages needed for headless MuJoCo rendering (EGL), the RealSense SDK's USB
+# library (pyrealsense2) and util-linux's unshare (franky-sim tests run in a private network
+# namespace), only when missing.
 set -euo pipefail
-pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri libgl1)
+pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libusb-1.0-0 util-linux)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -40,8 +40,9 @@ class FaultyRobotServer(FrankaRobotServer):
 
     def process_commands(self) -> None:
         if self.pending_fault and self.current_motion_id:
-            BaseCommand.send_response(self._tcp_socket, RobotCommand.kMove, self.current_motion_id,
-                                      MoveStatus.kReflexAborted)
+            BaseCommand.send_response(
+                self._tcp_socket, RobotCommand.kMove, self.current_motion_id, MoveStatus.kReflexAborted
+            )
             self.reset_current_motion_id()
             self.stop_motion(send_preemption_signal=False)
             # a reflex brakes the arm where it is (franky-sim would glide on to the last target)
@@ -56,8 +57,12 @@ class FaultyRobotServer(FrankaRobotServer):
         if not self.in_reflex:
             return state
         bits = tuple(i == CARTESIAN_REFLEX for i in range(N_ERRORS))
-        return state.replace(robot_mode=RobotMode.kReflex, errors=bits, reflex_reason=bits,
-                             motion_generator_mode=StateMotionGeneratorMode.kIdle)
+        return state.replace(
+            robot_mode=RobotMode.kReflex,
+            errors=bits,
+            reflex_reason=bits,
+            motion_generator_mode=StateMotionGeneratorMode.kIdle,
+        )
 
 
 SERVERS: list[FaultyRobotServer] = []

@@ -39,8 +39,12 @@ def loopback_only() -> None:
 
 
 def start_sim() -> subprocess.Popen[str]:
-    sim = subprocess.Popen([sys.executable, str(HERE / "franky_cell.py")], stdout=subprocess.PIPE,
-                           stderr=subprocess.STDOUT, text=True)
+    sim = subprocess.Popen(
+        [sys.executable, str(HERE / "franky_cell.py")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     deadline = time.monotonic() + 60
     assert sim.stdout is not None
     for line in sim.stdout:
@@ -52,7 +56,9 @@ def start_sim() -> subprocess.Popen[str]:
     raise RuntimeError("franky-sim did not start")
 
 
-def line_plan(start: np.ndarray, end_pos: np.ndarray, steps: int, quat_end: np.ndarray | None = None) -> np.ndarray:
+def line_plan(
+    start: np.ndarray, end_pos: np.ndarray, steps: int, quat_end: np.ndarray | None = None
+) -> np.ndarray:
     from tether.rotations import slerp
 
     s = 0.5 - 0.5 * np.cos(np.linspace(0, np.pi, steps))
@@ -75,6 +81,7 @@ def main(workdir: Path, out: Path) -> None:
     sim = start_sim()
     t_session = time.monotonic()
     try:
+
         def run(name, fn) -> None:
             t = time.monotonic()
             try:
@@ -82,13 +89,29 @@ def main(workdir: Path, out: Path) -> None:
             except Exception:
                 results[name] = {"ok": False, "error": traceback.format_exc()}
             results[name]["wall_s"] = time.monotonic() - t  # type: ignore[index]
-            print(f"{name}: {'ok' if results[name]['ok'] else 'FAILED'} in {time.monotonic() - t:.1f} s",  # type: ignore[index]
-                  file=sys.stderr, flush=True)
+            print(
+                f"{name}: {'ok' if results[name]['ok'] else 'FAILED'} in {time.monotonic() - t:.1f} s",  # type: ignore[index]
+                file=sys.stderr,
+                flush=True,
+            )
             out.write_text(json.dumps(results, indent=2, default=float))
 
         def check_cli() -> dict:
-            p = subprocess.run([sys.executable, "-m", "tether.cli", "robot", "check", "--config",
-                                str(workdir / "cell.toml"), "--json"], capture_output=True, text=True, timeout=60)
+            p = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "tether.cli",
+                    "robot",
+                    "check",
+                    "--config",
+                    str(workdir / "cell.toml"),
+                    "--json",
+                ],
+                capture_output=True,
+                text=True,
+                timeout=60,
+            )
             return {"rc": p.returncode, "stdout": p.stdout, "stderr": p.stderr[-3000:]}
 
         run("check_cli", check_cli)
@@ -98,7 +121,12 @@ def main(workdir: Path, out: Path) -> None:
 
         def home() -> dict:
             o = world.go_home()
-            return {"aborted": o.aborted, "dq": float(np.abs(world.robot.current_joint_velocities).max()), "q": world.joint_positions().tolist(), "home": list(cell.robot.home)}
+            return {
+                "aborted": o.aborted,
+                "dq": float(np.abs(world.robot.current_joint_velocities).max()),
+                "q": world.joint_positions().tolist(),
+                "home": list(cell.robot.home),
+            }
 
         run("home", home)
 
@@ -109,9 +137,12 @@ def main(workdir: Path, out: Path) -> None:
                 return {"refused": False}
             except WorldError as exc:
                 time.sleep(0.3)
-                return {"refused": True, "message": str(exc),
-                        "moved_rad": float(np.abs(world.joint_positions() - q0).max()),
-                        "in_control": bool(world.robot.is_in_control)}
+                return {
+                    "refused": True,
+                    "message": str(exc),
+                    "moved_rad": float(np.abs(world.joint_positions() - q0).max()),
+                    "in_control": bool(world.robot.is_in_control),
+                }
 
         hold = world.robot_state().hold_action()
         run("refuse_workspace", lambda: refused(line_plan(hold, hold[:3] + [0.0, 0.0, -0.6], 60)))
@@ -124,8 +155,12 @@ def main(workdir: Path, out: Path) -> None:
         wp = toggle_waypoints(demo.actions)
         shift = np.array([0.03, -0.04, 0.0])
         plan = warp_trajectory(demo.actions, wp, demo.actions[wp, :3] + shift).actions
-        results["plan"] = {"steps": len(plan), "waypoints": wp.tolist(), "shift": shift.tolist(),
-                           "demo_steps": len(demo)}
+        results["plan"] = {
+            "steps": len(plan),
+            "waypoints": wp.tolist(),
+            "shift": shift.tolist(),
+            "demo_steps": len(demo),
+        }
 
         def warped(record: bool, slow: int = 1) -> dict:
             from tether.rotations import slerp_path
@@ -136,12 +171,21 @@ def main(workdir: Path, out: Path) -> None:
                 t, at = np.arange(len(plan)), np.linspace(0, len(plan) - 1, slow * (len(plan) - 1) + 1)
                 pos = np.stack([np.interp(at, t, plan[:, k]) for k in range(3)], 1)
                 run_plan = np.c_[pos, slerp_path(t, plan[:, 3:7], at), plan[np.round(at).astype(int), 7]]
-            rec = Recording(demo.task, demo.instruction, {"source": "warped demo", "shift": shift.tolist()}) \
-                if record else None
+            rec = (
+                Recording(demo.task, demo.instruction, {"source": "warped demo", "shift": shift.tolist()})
+                if record
+                else None
+            )
             o = world.execute(run_plan, record=rec)
-            res = {"aborted": o.aborted, "reason": o.reason, "steps": o.steps, "seconds": o.seconds,
-                   "plan_steps": len(run_plan),
-                   "tracking": world.last_tracking.summary(), "gripper_width": float(world.gripper.width)}
+            res = {
+                "aborted": o.aborted,
+                "reason": o.reason,
+                "steps": o.steps,
+                "seconds": o.seconds,
+                "plan_steps": len(run_plan),
+                "tracking": world.last_tracking.summary(),
+                "gripper_width": float(world.gripper.width),
+            }
             if o.episode is not None:
                 res["episode_index"] = ds.append(o.episode)
                 res["episode_len"] = len(o.episode)
@@ -158,8 +202,9 @@ def main(workdir: Path, out: Path) -> None:
                 if i == trip_at:
                     os.kill(sim.pid, signal.SIGUSR1)
 
-            o = world.execute(plan, record=Recording(demo.task, demo.instruction, {"source": "fault test"}),
-                              on_step=on_step)
+            o = world.execute(
+                plan, record=Recording(demo.task, demo.instruction, {"source": "fault test"}), on_step=on_step
+            )
             q1 = world.joint_positions()
             time.sleep(0.5)
             drift = float(np.abs(world.joint_positions() - q1).max())
@@ -170,8 +215,16 @@ def main(workdir: Path, out: Path) -> None:
                 refused_while_faulted = False
             except WorldError:
                 refused_while_faulted = True
-            res = {"aborted": o.aborted, "reason": o.reason, "steps": o.steps, "trip_at": trip_at,
-                   "drift_after_rad": drift, "tcp_to_plan_end_m": to_end, "has_errors": errors, "refused_while_faulted": refused_while_faulted}
+            res = {
+                "aborted": o.aborted,
+                "reason": o.reason,
+                "steps": o.steps,
+                "trip_at": trip_at,
+                "drift_after_rad": drift,
+                "tcp_to_plan_end_m": to_end,
+                "has_errors": errors,
+                "refused_while_faulted": refused_while_faulted,
+            }
             assert o.episode is not None
             res["episode_index"] = ds.append(o.episode)
             res["episode_len"] = len(o.episode)

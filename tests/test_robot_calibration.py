@@ -81,9 +81,11 @@ def test_intrinsics_focal_length_within_half_a_percent(intrinsics):
         assert n >= 8, f"{cam}: board found in only {n} views"
         f_err = np.abs(np.diag(res.K)[:2] / np.diag(truth.K)[:2] - 1)
         c_err = np.abs(res.K[:2, 2] - truth.K[:2, 2])
-        print(f"\n{cam}: fx {res.K[0, 0]:.2f} fy {res.K[1, 1]:.2f} (true {truth.K[0, 0]:.2f}), "
-              f"focal error {100 * f_err.max():.3f} %, principal point off by {c_err.max():.2f} px, "
-              f"reprojection RMS {res.rms:.3f} px over {res.views} views")
+        print(
+            f"\n{cam}: fx {res.K[0, 0]:.2f} fy {res.K[1, 1]:.2f} (true {truth.K[0, 0]:.2f}), "
+            f"focal error {100 * f_err.max():.3f} %, principal point off by {c_err.max():.2f} px, "
+            f"reprojection RMS {res.rms:.3f} px over {res.views} views"
+        )
         assert f_err.max() < 0.005
         assert c_err.max() < 3.0
         assert res.rms < 0.5
@@ -96,8 +98,12 @@ def test_extrinsics_from_a_board_at_known_poses_on_the_table(world, intrinsics):
     for name in world.object_names:  # clear the table
         world.set_object_pose(name, (-0.5, 1.0 + world.object_names.index(name) * 0.3, 0.0))
     base = configured_pose(replace(BOARD, position=(0.26, 0.22, 0.001)))
-    placements = [base, base @ _pose((0.04, 0.10, 0), (0, 0, 15)), base @ _pose((-0.02, -0.08, 0), (0, 0, -12)),
-                  base @ _pose((0.10, 0.02, 0), (0, 0, 8))]
+    placements = [
+        base,
+        base @ _pose((0.04, 0.10, 0), (0, 0, 15)),
+        base @ _pose((-0.02, -0.08, 0), (0, 0, -12)),
+        base @ _pose((0.10, 0.02, 0), (0, 0, 8)),
+    ]
     for cam in ("left", "right"):
         res, truth, _ = intrinsics[cam]
         dets, poses = [], []
@@ -110,8 +116,10 @@ def test_extrinsics_from_a_board_at_known_poses_on_the_table(world, intrinsics):
         assert len(dets) >= 2, f"{cam}: the board on the table was found {len(dets)} times"
         ext = extrinsics_from_known_boards(dets, poses, res.K)
         dt, dr = pose_error(ext.world_from_camera, truth.world_from_camera)
-        print(f"\n{cam} (known board): {1000 * dt:.2f} mm, {dr:.3f} deg, reprojection RMS {ext.rms:.3f} px, "
-              f"{ext.corners} corners")
+        print(
+            f"\n{cam} (known board): {1000 * dt:.2f} mm, {dr:.3f} deg, reprojection RMS {ext.rms:.3f} px, "
+            f"{ext.corners} corners"
+        )
         assert dt < 0.003 and dr < 0.3
 
 
@@ -126,7 +134,9 @@ def test_hand_eye_with_the_board_in_the_gripper(world, intrinsics):
     tcp_poses, joints = [], []
     for _ in range(16):
         pos = np.array([0.45, 0.0, 0.28]) + rng.uniform([-0.08, -0.1, -0.06], [0.08, 0.1, 0.06])
-        quat = euler_quat("xyz", np.radians([180 + rng.uniform(-20, 20), rng.uniform(-20, 20), rng.uniform(-40, 40)]))
+        quat = euler_quat(
+            "xyz", np.radians([180 + rng.uniform(-20, 20), rng.uniform(-20, 20), rng.uniform(-40, 40)])
+        )
         q = world.ik.solve(pos, quat)
         joints.append(q)
         world.reset_robot(q)
@@ -147,6 +157,8 @@ def test_hand_eye_with_the_board_in_the_gripper(world, intrinsics):
         he = hand_eye(dets, used, res.K)
         dt, dr = pose_error(he.world_from_camera, truth.world_from_camera)
         bt, br = pose_error(he.board_in_gripper, gripper_from_board)
-        print(f"\n{cam} (hand-eye, {len(dets)} views): {1000 * dt:.2f} mm, {dr:.3f} deg, board in gripper "
-              f"{1000 * bt:.2f} mm, {br:.3f} deg, reprojection RMS {he.rms:.3f} px")
+        print(
+            f"\n{cam} (hand-eye, {len(dets)} views): {1000 * dt:.2f} mm, {dr:.3f} deg, board in gripper "
+            f"{1000 * bt:.2f} mm, {br:.3f} deg, reprojection RMS {he.rms:.3f} px"
+        )
         assert dt < 0.003 and dr < 0.3

@@ -26,7 +26,8 @@ HERE = Path(__file__).resolve().parent
 def _cell_toml(calib: Path, videos: dict[str, Path], ws_min, ws_max) -> str:
     cams = "".join(
         f'\n[cameras.{c}]\ndriver = "opencv"\nsource = "{p}"\nwidth = 160\nheight = 120\nfps = 15\n'
-        for c, p in videos.items())
+        for c, p in videos.items()
+    )
     return f"""
 [robot]
 ip = "127.0.0.1"
@@ -72,13 +73,24 @@ def session(tmp_path_factory) -> dict:
         iio.imwrite(videos[c], frames, fps=15, codec="libx264", macro_block_size=1)
     with SimWorld(cfg, render=False) as w:
         save_calibrations(work / "calibration.json", w.calibrations())
-    (work / "cell.toml").write_text(_cell_toml(work / "calibration.json", videos, cfg.workspace_min,
-                                               cfg.workspace_max))
+    (work / "cell.toml").write_text(
+        _cell_toml(work / "calibration.json", videos, cfg.workspace_min, cfg.workspace_max)
+    )
     out = work / "result.json"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE.parent / "src"), os.environ.get("PYTHONPATH", "")])}
-    p = subprocess.run(["unshare", "-rn", sys.executable, str(HERE / "franky_scenarios.py"), str(work), str(out)],
-                       capture_output=True, text=True, timeout=240, env=env)
-    assert out.is_file(), f"scenario driver failed (rc {p.returncode}):\n{p.stdout[-2000:]}\n{p.stderr[-4000:]}"
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(HERE.parent / "src"), os.environ.get("PYTHONPATH", "")]),
+    }
+    p = subprocess.run(
+        ["unshare", "-rn", sys.executable, str(HERE / "franky_scenarios.py"), str(work), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        env=env,
+    )
+    assert out.is_file(), (
+        f"scenario driver failed (rc {p.returncode}):\n{p.stdout[-2000:]}\n{p.stderr[-4000:]}"
+    )
     r = json.loads(out.read_text())
     r["_work"] = str(work)
     return r
@@ -108,9 +120,10 @@ def test_go_home_reaches_the_home_joints(session):
     np.testing.assert_allclose(h["q"], h["home"], atol=2e-3)
 
 
-@pytest.mark.parametrize(("name", "words"), [("refuse_workspace", "outside the workspace"),
-                                             ("refuse_speed", "m/s"),
-                                             ("refuse_joint", "joint 7")])
+@pytest.mark.parametrize(
+    ("name", "words"),
+    [("refuse_workspace", "outside the workspace"), ("refuse_speed", "m/s"), ("refuse_joint", "joint 7")],
+)
 def test_unsafe_plans_are_refused_before_any_motion(session, name, words):
     r = _ok(session, name)
     assert r["refused"], f"{name}: the plan was executed"

@@ -22,6 +22,8 @@ app.add_typer(demos_app, name="demos")
 play_app = typer.Typer(help="Autonomous functional play.", invoke_without_command=True)
 app.add_typer(play_app, name="play")
 app.add_typer(robot_cli.robot_app, name="robot")
+app.add_typer(robot_cli.calibrate_app, name="calibrate")
+demos_app.command("teleop")(robot_cli.demos_teleop)
 console = Console(stderr=True)
 
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="Scene config (TOML).")]

@@ -40,8 +40,13 @@ def load_calibrations(path: str | Path) -> dict[str, CameraCalibration]:
     return out
 
 
-def save_calibrations(path: str | Path, calibrations: Mapping[str, CameraCalibration],
-                      notes: Mapping[str, Any] | None = None, *, merge: bool = True) -> Path:
+def save_calibrations(
+    path: str | Path,
+    calibrations: Mapping[str, CameraCalibration],
+    notes: Mapping[str, Any] | None = None,
+    *,
+    merge: bool = True,
+) -> Path:
     """Write (atomically) the calibrations, keeping other cameras already in the file when ``merge``."""
     p = Path(path)
     data: dict[str, Any] = {}

@@ -10,6 +10,7 @@ so the two views of an observation show the same instant.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -57,8 +58,9 @@ class Camera(Protocol):
 
 def _check_size(cam: str, img: NDArray[np.uint8], width: int, height: int) -> None:
     if img.shape[:2] != (height, width):
-        raise CameraError(f"camera {cam!r}: frames are {img.shape[1]}x{img.shape[0]}, the cell file says "
-                          f"{width}x{height}")
+        raise CameraError(
+            f"camera {cam!r}: frames are {img.shape[1]}x{img.shape[0]}, the cell file says {width}x{height}"
+        )
 
 
 class RealSenseCamera:
@@ -84,8 +86,10 @@ class RealSenseCamera:
             profile = self._pipeline.start(config)
         except RuntimeError as exc:
             what = f"recording {cfg.playback}" if cfg.playback else f"serial {cfg.serial}"
-            raise CameraError(f"camera {cfg.name!r}: cannot open RealSense {what} at {cfg.width}x{cfg.height} "
-                              f"{cfg.fps} fps: {exc}") from exc
+            raise CameraError(
+                f"camera {cfg.name!r}: cannot open RealSense {what} at {cfg.width}x{cfg.height} "
+                f"{cfg.fps} fps: {exc}"
+            ) from exc
         device = profile.get_device()
         if cfg.playback is not None:
             device.as_playback().set_real_time(False)  # deliver every recorded frame, in order
@@ -96,7 +100,9 @@ class RealSenseCamera:
         self.serial = device.get_info(rs.camera_info.serial_number)
         if cfg.serial is not None and self.serial != cfg.serial:
             self._pipeline.stop()
-            raise CameraError(f"camera {cfg.name!r}: expected serial {cfg.serial}, the device is {self.serial}")
+            raise CameraError(
+                f"camera {cfg.name!r}: expected serial {cfg.serial}, the device is {self.serial}"
+            )
         self.model = device.get_info(rs.camera_info.name)
         self._intr = profile.get_stream(rs.stream.color).as_video_stream_profile().get_intrinsics()
 
@@ -129,16 +135,19 @@ class RealSenseCamera:
 
     def describe(self) -> dict[str, Any]:
         model, coeffs = self.distortion()
-        return {"driver": "realsense", "serial": self.serial, "model": self.model,
-                "playback": str(self.playback) if self.playback else None,
-                "resolution": f"{self.width}x{self.height}", "factory_K": self.factory_intrinsics().tolist(),
-                "distortion": {"model": model, "coeffs": coeffs}}
+        return {
+            "driver": "realsense",
+            "serial": self.serial,
+            "model": self.model,
+            "playback": str(self.playback) if self.playback else None,
+            "resolution": f"{self.width}x{self.height}",
+            "factory_K": self.factory_intrinsics().tolist(),
+            "distortion": {"model": model, "coeffs": coeffs},
+        }
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(RuntimeError):
             self._pipeline.stop()
-        except RuntimeError:
-            pass
 
 
 class OpenCVCamera:
@@ -151,8 +160,12 @@ class OpenCVCamera:
         self.name, self.width, self.height = cfg.name, cfg.width, cfg.height
         self.source = cfg.source
         self._is_file = isinstance(cfg.source, str) and Path(cfg.source).is_file()
-        if isinstance(cfg.source, str) and "://" not in cfg.source and not cfg.source.startswith("/dev/") \
-                and not self._is_file:
+        if (
+            isinstance(cfg.source, str)
+            and "://" not in cfg.source
+            and not cfg.source.startswith("/dev/")
+            and not self._is_file
+        ):
             raise CameraError(f"camera {cfg.name!r}: video file not found: {cfg.source}")
         self._cap = cv2.VideoCapture(cfg.source)
         if not self._cap.isOpened():
@@ -197,8 +210,12 @@ class OpenCVCamera:
         return self.read()
 
     def describe(self) -> dict[str, Any]:
-        return {"driver": "opencv", "source": self.source, "resolution": f"{self.width}x{self.height}",
-                "backend": self._cap.getBackendName()}
+        return {
+            "driver": "opencv",
+            "source": self.source,
+            "resolution": f"{self.width}x{self.height}",
+            "backend": self._cap.getBackendName(),
+        }
 
     def close(self) -> None:
         self._cap.release()
@@ -227,8 +244,13 @@ class Capture:
 class CameraRig:
     """Several cameras read together, frames matched by timestamp within ``tolerance`` seconds."""
 
-    def __init__(self, cameras: Sequence[Camera], tolerance: float = 0.02,
-                 intrinsics: Mapping[str, str] | None = None, max_reads: int = 8) -> None:
+    def __init__(
+        self,
+        cameras: Sequence[Camera],
+        tolerance: float = 0.02,
+        intrinsics: Mapping[str, str] | None = None,
+        max_reads: int = 8,
+    ) -> None:
         self._cams = {c.name: c for c in cameras}
         self.tolerance = tolerance
         self.max_reads = max_reads
@@ -267,12 +289,16 @@ class CameraRig:
             frames[behind] = self.camera(behind).read()
         else:
             ts = {n: f.timestamp for n, f in frames.items()}
-            raise CameraError(f"cameras {', '.join(names)} did not deliver frames within {self.tolerance * 1000:.0f} "
-                              f"ms of each other (timestamps {', '.join(f'{n}={t:.3f}' for n, t in ts.items())} s); "
-                              "are their clocks in one domain (global time) and their frame rates equal?")
+            raise CameraError(
+                f"cameras {', '.join(names)} did not deliver frames within {self.tolerance * 1000:.0f} "
+                f"ms of each other (timestamps {', '.join(f'{n}={t:.3f}' for n, t in ts.items())} s); "
+                "are their clocks in one domain (global time) and their frame rates equal?"
+            )
         return Capture({n: f.image for n, f in frames.items()}, {n: f.timestamp for n, f in frames.items()})
 
-    def merge_calibrations(self, calibrations: Mapping[str, CameraCalibration]) -> dict[str, CameraCalibration]:
+    def merge_calibrations(
+        self, calibrations: Mapping[str, CameraCalibration]
+    ) -> dict[str, CameraCalibration]:
         """The file's calibrations, with the factory K for cameras that ask for it."""
         out = dict(calibrations)
         for name, cam in self._cams.items():

@@ -38,8 +38,10 @@ class CharucoSpec:
         if min(self.squares) < 2:
             raise CalibrationError(f"charuco board needs at least 2x2 squares, got {self.squares}")
         if not 0 < self.marker_length < self.square_length:
-            raise CalibrationError(f"charuco marker_length {self.marker_length} must be in (0, "
-                                   f"square_length {self.square_length})")
+            raise CalibrationError(
+                f"charuco marker_length {self.marker_length} must be in (0, "
+                f"square_length {self.square_length})"
+            )
         if not hasattr(cv2.aruco, self.dictionary):
             raise CalibrationError(f"unknown ArUco dictionary {self.dictionary!r} (e.g. DICT_5X5_100)")
 
@@ -55,12 +57,17 @@ class CharucoSpec:
     def image(self, pixels_per_metre: float = 4000.0) -> NDArray[np.uint8]:
         """The printable board (grey, no margin): print it at exactly :attr:`size`."""
         w, h = self.size
-        return self.board().generateImage((round(w * pixels_per_metre), round(h * pixels_per_metre)),
-                                          marginSize=0, borderBits=1)
+        return self.board().generateImage(
+            (round(w * pixels_per_metre), round(h * pixels_per_metre)), marginSize=0, borderBits=1
+        )
 
     def to_dict(self) -> dict[str, Any]:
-        return {"squares": list(self.squares), "square_length": self.square_length,
-                "marker_length": self.marker_length, "dictionary": self.dictionary}
+        return {
+            "squares": list(self.squares),
+            "square_length": self.square_length,
+            "marker_length": self.marker_length,
+            "dictionary": self.dictionary,
+        }
 
 
 @dataclass(frozen=True)
@@ -86,9 +93,13 @@ def detect(image: NDArray[np.uint8], spec: CharucoSpec, min_corners: int = 6) ->
     if ids is None or len(ids) < min_corners:
         return None
     obj, img = board.matchImagePoints(corners, ids)
-    return Detection(pixels=img.reshape(-1, 2).astype(np.float64), ids=ids.ravel().astype(np.int32),
-                     object_points=obj.reshape(-1, 3).astype(np.float64),
-                     markers=0 if mids is None else len(mids), image_size=(grey.shape[1], grey.shape[0]))
+    return Detection(
+        pixels=img.reshape(-1, 2).astype(np.float64),
+        ids=ids.ravel().astype(np.int32),
+        object_points=obj.reshape(-1, 3).astype(np.float64),
+        markers=0 if mids is None else len(mids),
+        image_size=(grey.shape[1], grey.shape[0]),
+    )
 
 
 @dataclass
@@ -113,18 +124,24 @@ def _rms(a: FloatArray, b: FloatArray) -> float:
     return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
 
 
-def calibrate_intrinsics(detections: Sequence[Detection], *, distortion: bool = True,
-                         min_views: int = 4) -> IntrinsicsResult:
+def calibrate_intrinsics(
+    detections: Sequence[Detection], *, distortion: bool = True, min_views: int = 4
+) -> IntrinsicsResult:
     """K (and lens distortion unless ``distortion=False``) from several views of the board."""
     dets = [d for d in detections if d is not None and len(d) >= 6]
     if len(dets) < min_views:
-        raise CalibrationError(f"intrinsics need the board in at least {min_views} views with 6+ corners, "
-                               f"got {len(dets)}; tilt the board between views")
+        raise CalibrationError(
+            f"intrinsics need the board in at least {min_views} views with 6+ corners, "
+            f"got {len(dets)}; tilt the board between views"
+        )
     size = dets[0].image_size
     if any(d.image_size != size for d in dets):
         raise CalibrationError("intrinsics views differ in image size")
-    flags = 0 if distortion else (cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3 |
-                                  cv2.CALIB_ZERO_TANGENT_DIST)
+    flags = (
+        0
+        if distortion
+        else (cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST)
+    )
     obj = [d.object_points.astype(np.float32) for d in dets]
     img = [d.pixels.astype(np.float32) for d in dets]
     rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(obj, img, size, None, None, flags=flags)
@@ -133,8 +150,9 @@ def calibrate_intrinsics(detections: Sequence[Detection], *, distortion: bool = 
         proj, _ = cv2.projectPoints(d.object_points, rv, tv, K, dist)
         per_view.append(_rms(proj.reshape(-1, 2), d.pixels))
         poses.append(_pose(rv, tv))
-    return IntrinsicsResult(np.asarray(K, float), np.asarray(dist, float).ravel(), float(rms), per_view,
-                            len(dets), size, poses)
+    return IntrinsicsResult(
+        np.asarray(K, float), np.asarray(dist, float).ravel(), float(rms), per_view, len(dets), size, poses
+    )
 
 
 def board_pose(det: Detection, K: FloatArray, dist: FloatArray | None = None) -> tuple[FloatArray, float]:
@@ -161,59 +179,90 @@ def _to_world(T: FloatArray, pts: FloatArray) -> FloatArray:
     return pts @ T[:3, :3].T + T[:3, 3]
 
 
-def extrinsics_from_known_boards(detections: Sequence[Detection], world_from_board: Sequence[FloatArray],
-                                 K: FloatArray, dist: FloatArray | None = None) -> ExtrinsicsResult:
+def extrinsics_from_known_boards(
+    detections: Sequence[Detection],
+    world_from_board: Sequence[FloatArray],
+    K: FloatArray,
+    dist: FloatArray | None = None,
+) -> ExtrinsicsResult:
     """The camera pose from the board lying at known poses (one PnP over every placement's corners)."""
     if len(detections) != len(world_from_board) or not detections:
         raise CalibrationError("extrinsics need one known board pose per detection")
     d = np.zeros(5) if dist is None else dist
-    pts = np.vstack([_to_world(np.asarray(T, float), det.object_points)
-                     for det, T in zip(detections, world_from_board, strict=True)])
+    pts = np.vstack(
+        [
+            _to_world(np.asarray(T, float), det.object_points)
+            for det, T in zip(detections, world_from_board, strict=True)
+        ]
+    )
     pix = np.vstack([det.pixels for det in detections])
     # each placement's own PnP is a starting point; refine over all corners, keep the best fit
     best: ExtrinsicsResult | None = None
     for det, T in zip(detections, world_from_board, strict=True):
         T_cb, _ = board_pose(det, K, d)
-        res = _refine(detections, [np.asarray(x, float) for x in world_from_board], K, d,
-                      np.asarray(T, float) @ invert_pose(T_cb))
+        res = _refine(
+            detections,
+            [np.asarray(x, float) for x in world_from_board],
+            K,
+            d,
+            np.asarray(T, float) @ invert_pose(T_cb),
+        )
         if best is None or res.rms < best.rms:
             best = res
     assert best is not None and len(pts) == len(pix)
     return best
 
 
-def hand_eye(detections: Sequence[Detection], base_from_gripper: Sequence[FloatArray], K: FloatArray,
-             dist: FloatArray | None = None, min_views: int = 5) -> ExtrinsicsResult:
+def hand_eye(
+    detections: Sequence[Detection],
+    base_from_gripper: Sequence[FloatArray],
+    K: FloatArray,
+    dist: FloatArray | None = None,
+    min_views: int = 5,
+) -> ExtrinsicsResult:
     """A static camera's pose from a board held by the gripper (eye-to-hand), with
     ``calibrateRobotWorldHandEye``: the board plays OpenCV's camera, the static camera its world."""
     if len(detections) != len(base_from_gripper):
         raise CalibrationError("hand-eye needs one TCP pose per detection")
     if len(detections) < min_views:
-        raise CalibrationError(f"hand-eye needs at least {min_views} views, got {len(detections)}; move and "
-                               "turn the gripper between them")
+        raise CalibrationError(
+            f"hand-eye needs at least {min_views} views, got {len(detections)}; move and "
+            "turn the gripper between them"
+        )
     d = np.zeros(5) if dist is None else dist
     cam_board = [board_pose(det, K, d)[0] for det in detections]
     board_cam = [invert_pose(T) for T in cam_board]  # OpenCV's "world to camera"
     gripper_base = [invert_pose(np.asarray(T, float)) for T in base_from_gripper]  # "base to gripper"
     R_cb, t_cb, R_bg, t_bg = cv2.calibrateRobotWorldHandEye(
-        [T[:3, :3] for T in board_cam], [T[:3, 3].reshape(3, 1) for T in board_cam],
-        [T[:3, :3] for T in gripper_base], [T[:3, 3].reshape(3, 1) for T in gripper_base],
-        method=cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH)
+        [T[:3, :3] for T in board_cam],
+        [T[:3, 3].reshape(3, 1) for T in board_cam],
+        [T[:3, :3] for T in gripper_base],
+        [T[:3, 3].reshape(3, 1) for T in gripper_base],
+        method=cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH,
+    )
     cam_from_base = np.eye(4)
     cam_from_base[:3, :3], cam_from_base[:3, 3] = R_cb, np.ravel(t_cb)
     board_from_gripper = np.eye(4)
     board_from_gripper[:3, :3], board_from_gripper[:3, 3] = R_bg, np.ravel(t_bg)
     gripper_from_board = invert_pose(board_from_gripper)
-    base_camera, gripper_board = _refine_hand_eye(detections, base_from_gripper, K, d,
-                                                  invert_pose(cam_from_base), gripper_from_board)
-    res = _refine(detections, [np.asarray(T, float) @ gripper_board for T in base_from_gripper], K, d,
-                  base_camera)
+    base_camera, gripper_board = _refine_hand_eye(
+        detections, base_from_gripper, K, d, invert_pose(cam_from_base), gripper_from_board
+    )
+    res = _refine(
+        detections, [np.asarray(T, float) @ gripper_board for T in base_from_gripper], K, d, base_camera
+    )
     res.board_in_gripper = gripper_board
     return res
 
 
-def _refine_hand_eye(detections: Sequence[Detection], base_from_gripper: Sequence[FloatArray], K: FloatArray,
-                     d: FloatArray, base_camera: FloatArray, gripper_board: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _refine_hand_eye(
+    detections: Sequence[Detection],
+    base_from_gripper: Sequence[FloatArray],
+    K: FloatArray,
+    d: FloatArray,
+    base_camera: FloatArray,
+    gripper_board: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
     """Both unknowns of the closed-form solution refined together on the corners' reprojection."""
     from scipy.optimize import least_squares
 
@@ -230,15 +279,24 @@ def _refine_hand_eye(detections: Sequence[Detection], base_from_gripper: Sequenc
         return np.concatenate(out)
 
     cb, gb = invert_pose(base_camera), gripper_board
-    x0 = np.r_[cv2.Rodrigues(cb[:3, :3])[0].ravel(), cb[:3, 3], cv2.Rodrigues(gb[:3, :3])[0].ravel(), gb[:3, 3]]
+    x0 = np.r_[
+        cv2.Rodrigues(cb[:3, :3])[0].ravel(), cb[:3, 3], cv2.Rodrigues(gb[:3, :3])[0].ravel(), gb[:3, 3]
+    ]
     sol = least_squares(residuals, x0, method="lm")
     cam_base, grip_board = unpack(sol.x)
     return invert_pose(cam_base), grip_board
 
 
-def _refine(detections: Sequence[Detection], world_from_board: Sequence[FloatArray], K: FloatArray,
-            d: FloatArray, world_from_camera: FloatArray) -> ExtrinsicsResult:
-    pts = np.vstack([_to_world(T, det.object_points) for det, T in zip(detections, world_from_board, strict=True)])
+def _refine(
+    detections: Sequence[Detection],
+    world_from_board: Sequence[FloatArray],
+    K: FloatArray,
+    d: FloatArray,
+    world_from_camera: FloatArray,
+) -> ExtrinsicsResult:
+    pts = np.vstack(
+        [_to_world(T, det.object_points) for det, T in zip(detections, world_from_board, strict=True)]
+    )
     pix = np.vstack([det.pixels for det in detections])
     T_cw = invert_pose(world_from_camera)
     rv, tv = cv2.Rodrigues(T_cw[:3, :3])[0], T_cw[:3, 3].reshape(3, 1).copy()  # (3, 1): LM misreads (3,)
@@ -251,15 +309,24 @@ def _refine(detections: Sequence[Detection], world_from_board: Sequence[FloatArr
     return ExtrinsicsResult(invert_pose(_pose(rv, tv)), _rms(proj.reshape(-1, 2), pix), per_view, len(pix))
 
 
-def draw_detection(image: NDArray[np.uint8], det: Detection | None, reprojected: FloatArray | None = None,
-                   label: str = "") -> NDArray[np.uint8]:
+def draw_detection(
+    image: NDArray[np.uint8], det: Detection | None, reprojected: FloatArray | None = None, label: str = ""
+) -> NDArray[np.uint8]:
     """The image with the detected corners (green) and, when given, their reprojections (red)."""
     out = np.ascontiguousarray(image.copy() if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2RGB))
     if det is not None:
         for (u, v), i in zip(det.pixels, det.ids, strict=True):
             cv2.circle(out, (round(u), round(v)), 4, (0, 220, 0), 1, cv2.LINE_AA)
-            cv2.putText(out, str(int(i)), (round(u) + 4, round(v) - 4), cv2.FONT_HERSHEY_PLAIN, 0.7,
-                        (0, 160, 0), 1, cv2.LINE_AA)
+            cv2.putText(
+                out,
+                str(int(i)),
+                (round(u) + 4, round(v) - 4),
+                cv2.FONT_HERSHEY_PLAIN,
+                0.7,
+                (0, 160, 0),
+                1,
+                cv2.LINE_AA,
+            )
         if reprojected is not None:
             for u, v in reprojected:
                 cv2.drawMarker(out, (round(u), round(v)), (230, 0, 0), cv2.MARKER_CROSS, 6, 1)
@@ -269,8 +336,13 @@ def draw_detection(image: NDArray[np.uint8], det: Detection | None, reprojected:
     return out
 
 
-def reproject(det: Detection, world_from_board: FloatArray, world_from_camera: FloatArray, K: FloatArray,
-              dist: FloatArray | None = None) -> FloatArray:
+def reproject(
+    det: Detection,
+    world_from_board: FloatArray,
+    world_from_camera: FloatArray,
+    K: FloatArray,
+    dist: FloatArray | None = None,
+) -> FloatArray:
     T_cw = invert_pose(world_from_camera)
     pts = _to_world(world_from_board, det.object_points)
     rv = cv2.Rodrigues(T_cw[:3, :3])[0]

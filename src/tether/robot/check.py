@@ -36,7 +36,9 @@ def realsense_devices() -> list[dict[str, str]]:
         return []
     out = []
     for dev in rs.context().query_devices():
-        out.append({"serial": dev.get_info(rs.camera_info.serial_number), "name": dev.get_info(rs.camera_info.name)})
+        out.append(
+            {"serial": dev.get_info(rs.camera_info.serial_number), "name": dev.get_info(rs.camera_info.name)}
+        )
     return out
 
 
@@ -53,13 +55,18 @@ def check_cell(cell: CellConfig, log: Callable[[str], None] | None = None) -> Ch
         s = world.robot.state
         st = world.robot_state()
         robot: dict[str, Any] = {
-            "ip": cell.robot.ip, "mode": str(s.robot_mode), "has_errors": bool(world.robot.has_errors),
+            "ip": cell.robot.ip,
+            "mode": str(s.robot_mode),
+            "has_errors": bool(world.robot.has_errors),
             "joint_positions": np.round(st.joint_positions, 4).tolist(),
-            "tcp_position": np.round(st.tcp_position, 4).tolist(), "tcp_quat_wxyz": np.round(st.tcp_quat, 4).tolist(),
+            "tcp_position": np.round(st.tcp_position, 4).tolist(),
+            "tcp_quat_wxyz": np.round(st.tcp_quat, 4).tolist(),
         }
         if world.gripper is not None:
-            robot["gripper"] = {"width": round(float(world.gripper.width), 4),
-                                "max_width": round(float(world.gripper.max_width), 4)}
+            robot["gripper"] = {
+                "width": round(float(world.gripper.width), 4),
+                "max_width": round(float(world.gripper.max_width), 4),
+            }
         why = world._guard.problem(st.joint_positions, measured=True, what="current pose: ")
         if why:
             rep.problems.append(why)
@@ -91,14 +98,20 @@ def check_cell(cell: CellConfig, log: Callable[[str], None] | None = None) -> Ch
             try:
                 cam = rig.camera(name)
                 frame = cam.read()
-                cams[name] = {**cam.describe(), "frame": list(frame.image.shape), "timestamp": frame.timestamp}
+                cams[name] = {
+                    **cam.describe(),
+                    "frame": list(frame.image.shape),
+                    "timestamp": frame.timestamp,
+                }
             finally:
                 rig.close()
             if name not in calibs:
                 rep.problems.append(f"camera {name!r} has no calibration in {cell.calibration}")
             elif (calibs[name].width, calibs[name].height) != (cfg.width, cfg.height):
-                rep.problems.append(f"camera {name!r}: calibrated at {calibs[name].width}x{calibs[name].height}, "
-                                    f"streams {cfg.width}x{cfg.height}")
+                rep.problems.append(
+                    f"camera {name!r}: calibrated at {calibs[name].width}x{calibs[name].height}, "
+                    f"streams {cfg.width}x{cfg.height}"
+                )
             say(f"camera {name}: {cams[name].get('serial') or cams[name].get('source')} ok")
         except Exception as exc:
             cams[name] = {"error": str(exc)}

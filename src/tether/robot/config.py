@@ -25,10 +25,24 @@ ARM_MAX_SPEED = 1.7  # m/s: the Franka's Cartesian translation limit
 
 # Joint limits (rad) from Franka's datasheets; the margin in the cell file is kept inside them.
 JOINT_LIMITS: dict[str, tuple[tuple[float, float], ...]] = {
-    "panda": ((-2.8973, 2.8973), (-1.7628, 1.7628), (-2.8973, 2.8973), (-3.0718, -0.0698),
-              (-2.8973, 2.8973), (-0.0175, 3.7525), (-2.8973, 2.8973)),
-    "fr3": ((-2.7437, 2.7437), (-1.7837, 1.7837), (-2.9007, 2.9007), (-3.0421, -0.1518),
-            (-2.8065, 2.8065), (0.5445, 4.5169), (-3.0159, 3.0159)),
+    "panda": (
+        (-2.8973, 2.8973),
+        (-1.7628, 1.7628),
+        (-2.8973, 2.8973),
+        (-3.0718, -0.0698),
+        (-2.8973, 2.8973),
+        (-0.0175, 3.7525),
+        (-2.8973, 2.8973),
+    ),
+    "fr3": (
+        (-2.7437, 2.7437),
+        (-1.7837, 1.7837),
+        (-2.9007, 2.9007),
+        (-3.0421, -0.1518),
+        (-2.8065, 2.8065),
+        (0.5445, 4.5169),
+        (-3.0159, 3.0159),
+    ),
 }
 
 
@@ -110,7 +124,9 @@ def _unknown(d: dict[str, Any], allowed: set[str], path: str) -> None:
 
 def _req(d: dict[str, Any], key: str, path: str) -> Any:
     if key not in d:
-        raise ConfigError(f"{path}.{key}: missing required field" if path else f"{key}: missing required field")
+        raise ConfigError(
+            f"{path}.{key}: missing required field" if path else f"{key}: missing required field"
+        )
     return d[key]
 
 
@@ -160,24 +176,41 @@ def _parse_gripper(d: dict[str, Any]) -> GripperConfig:
     p = "gripper"
     _unknown(d, {"open_width", "grasp_width", "grasp_force", "speed", "epsilon_inner", "epsilon_outer"}, p)
     g = GripperConfig()
-    vals = {k: _num(d.get(k, getattr(g, k)), f"{p}.{k}", lo=0.0) for k in
-            ("open_width", "grasp_width", "grasp_force", "speed", "epsilon_inner", "epsilon_outer")}
+    vals = {
+        k: _num(d.get(k, getattr(g, k)), f"{p}.{k}", lo=0.0)
+        for k in ("open_width", "grasp_width", "grasp_force", "speed", "epsilon_inner", "epsilon_outer")
+    }
     for k in ("open_width", "grasp_force", "speed"):
         if vals[k] <= 0:
             raise ConfigError(f"{p}.{k}: must be > 0, got {vals[k]}")
     if vals["open_width"] > 0.08 or vals["grasp_width"] >= vals["open_width"]:
-        raise ConfigError(f"{p}: need grasp_width < open_width <= 0.08 m, got {vals['grasp_width']} and "
-                          f"{vals['open_width']}")
+        raise ConfigError(
+            f"{p}: need grasp_width < open_width <= 0.08 m, got {vals['grasp_width']} and "
+            f"{vals['open_width']}"
+        )
     if vals["grasp_force"] > 70:
-        raise ConfigError(f"{p}.grasp_force: the Franka Hand's continuous force is at most 70 N, got "
-                          f"{vals['grasp_force']}")
+        raise ConfigError(
+            f"{p}.grasp_force: the Franka Hand's continuous force is at most 70 N, got {vals['grasp_force']}"
+        )
     return GripperConfig(**vals)
 
 
 def _parse_robot(d: dict[str, Any], gripper: GripperConfig | None) -> RobotConfig:
     p = "robot"
-    _unknown(d, {"ip", "model", "home", "dynamics_factor", "joint_margin", "collision_torque",
-                 "collision_force", "realtime"}, p)
+    _unknown(
+        d,
+        {
+            "ip",
+            "model",
+            "home",
+            "dynamics_factor",
+            "joint_margin",
+            "collision_torque",
+            "collision_force",
+            "realtime",
+        },
+        p,
+    )
     ip = _req(d, "ip", p)
     if not isinstance(ip, str) or not ip:
         raise ConfigError(f"{p}.ip: must be the robot's address as a string, got {ip!r}")
@@ -194,8 +227,10 @@ def _parse_robot(d: dict[str, Any], gripper: GripperConfig | None) -> RobotConfi
     for i, q in enumerate(home):
         lo, hi = limits[i]
         if not lo + margin <= q <= hi - margin:
-            raise ConfigError(f"{p}.home[{i}]: {q} rad is not within joint {i + 1}'s limits "
-                              f"[{lo}, {hi}] less the {margin} rad margin ({model})")
+            raise ConfigError(
+                f"{p}.home[{i}]: {q} rad is not within joint {i + 1}'s limits "
+                f"[{lo}, {hi}] less the {margin} rad margin ({model})"
+            )
     factor = _num(d.get("dynamics_factor", defaults.dynamics_factor), f"{p}.dynamics_factor", positive=True)
     if factor > 1:
         raise ConfigError(f"{p}.dynamics_factor: must be in (0, 1], got {factor}")
@@ -203,11 +238,15 @@ def _parse_robot(d: dict[str, Any], gripper: GripperConfig | None) -> RobotConfi
     if not isinstance(realtime, bool):
         raise ConfigError(f"{p}.realtime: must be true or false, got {realtime!r}")
     return RobotConfig(
-        ip=ip, model=model, home=home,
-        dynamics_factor=factor, joint_margin=margin,
+        ip=ip,
+        model=model,
+        home=home,
+        dynamics_factor=factor,
+        joint_margin=margin,
         collision_torque=_scalar_or_vec(d.get("collision_torque", 20.0), 7, f"{p}.collision_torque"),
         collision_force=_scalar_or_vec(d.get("collision_force", 30.0), 6, f"{p}.collision_force"),
-        realtime=realtime, gripper=gripper,
+        realtime=realtime,
+        gripper=gripper,
     )
 
 
@@ -238,28 +277,40 @@ def _parse_camera(name: str, d: Any, base: Path) -> CameraConfig:
             source = str(_path(source, base, f"{p}.source"))
         if serial is not None or playback is not None:
             raise ConfigError(f"{p}: serial and playback are for realsense cameras")
-    intrinsics = _choice(d.get("intrinsics", "factory" if driver == "realsense" else "calibration"),
-                         INTRINSICS_SOURCES, f"{p}.intrinsics")
+    intrinsics = _choice(
+        d.get("intrinsics", "factory" if driver == "realsense" else "calibration"),
+        INTRINSICS_SOURCES,
+        f"{p}.intrinsics",
+    )
     if driver == "opencv" and intrinsics == "factory":
         raise ConfigError(f"{p}.intrinsics: opencv cameras have no factory intrinsics; use 'calibration'")
-    return CameraConfig(name=name, driver=driver, width=width, height=height,
-                        fps=_int(d.get("fps", 30), f"{p}.fps"), serial=serial, playback=playback,
-                        source=source, intrinsics=intrinsics)
+    return CameraConfig(
+        name=name,
+        driver=driver,
+        width=width,
+        height=height,
+        fps=_int(d.get("fps", 30), f"{p}.fps"),
+        serial=serial,
+        playback=playback,
+        source=source,
+        intrinsics=intrinsics,
+    )
 
 
 def parse_cell_config(data: dict[str, Any], source: str = "<dict>", base: Path | None = None) -> CellConfig:
     """Validate a parsed cell TOML; relative paths are resolved against ``base``."""
     base = base or Path.cwd()
     data = _table(data, "<root>")
-    _unknown(data, {"robot", "gripper", "cameras", "calibration", "workspace", "limits", "control", "tasks"}, "")
+    _unknown(
+        data, {"robot", "gripper", "cameras", "calibration", "workspace", "limits", "control", "tasks"}, ""
+    )
     gripper = _parse_gripper(_table(data["gripper"], "gripper")) if "gripper" in data else GripperConfig()
     robot = _parse_robot(_table(_req(data, "robot", ""), "robot"), gripper)
 
     cams = _table(_req(data, "cameras", ""), "cameras")
     cameras = {name: _parse_camera(name, cd, base) for name, cd in cams.items()}
     if len(cameras) < 2:
-        raise ConfigError("cameras: tether needs two calibrated static cameras, got "
-                          f"{len(cameras)}")
+        raise ConfigError(f"cameras: tether needs two calibrated static cameras, got {len(cameras)}")
     serials = [c.serial for c in cameras.values() if c.serial]
     if len(set(serials)) != len(serials):
         raise ConfigError(f"cameras: two cameras share a serial ({', '.join(serials)})")
@@ -283,16 +334,20 @@ def parse_cell_config(data: dict[str, Any], source: str = "<dict>", base: Path |
     d = SpeedLimits()
     limits = SpeedLimits(
         max_speed=_num(lim.get("max_speed", d.max_speed), "limits.max_speed", positive=True),
-        max_rotation_speed=_num(lim.get("max_rotation_speed", d.max_rotation_speed),
-                                "limits.max_rotation_speed", positive=True),
-        max_start_distance=_num(lim.get("max_start_distance", d.max_start_distance),
-                                "limits.max_start_distance", positive=True),
+        max_rotation_speed=_num(
+            lim.get("max_rotation_speed", d.max_rotation_speed), "limits.max_rotation_speed", positive=True
+        ),
+        max_start_distance=_num(
+            lim.get("max_start_distance", d.max_start_distance), "limits.max_start_distance", positive=True
+        ),
     )
     reach = robot.dynamics_factor * ARM_MAX_SPEED
     if limits.max_speed > reach:
-        raise ConfigError(f"limits.max_speed: {limits.max_speed} m/s is more than the arm can follow at "
-                          f"robot.dynamics_factor = {robot.dynamics_factor} ({reach:.2f} m/s of the arm's "
-                          f"{ARM_MAX_SPEED} m/s); lower the limit or raise the factor")
+        raise ConfigError(
+            f"limits.max_speed: {limits.max_speed} m/s is more than the arm can follow at "
+            f"robot.dynamics_factor = {robot.dynamics_factor} ({reach:.2f} m/s of the arm's "
+            f"{ARM_MAX_SPEED} m/s); lower the limit or raise the factor"
+        )
 
     ctl = _table(data.get("control", {}), "control")
     _unknown(ctl, {"hz", "sync_tolerance"}, "control")
@@ -305,9 +360,17 @@ def parse_cell_config(data: dict[str, Any], source: str = "<dict>", base: Path |
         _unknown(t, {"library"}, "tasks")
         library = _path(_req(t, "library", "tasks"), base, "tasks.library")
 
-    return CellConfig(robot=robot, cameras=cameras, calibration=calibration,
-                      workspace=Workspace(wmin, wmax), limits=limits, control_hz=hz,  # type: ignore[arg-type]
-                      task_library=library, sync_tolerance=tol, source=source)
+    return CellConfig(
+        robot=robot,
+        cameras=cameras,
+        calibration=calibration,
+        workspace=Workspace(wmin, wmax),
+        limits=limits,
+        control_hz=hz,  # type: ignore[arg-type]
+        task_library=library,
+        sync_tolerance=tol,
+        source=source,
+    )
 
 
 def load_cell_config(path: str | Path) -> CellConfig:

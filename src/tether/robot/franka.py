@@ -4,8 +4,8 @@
 A plan is streamed at the cell's control rate: each 15 Hz action becomes the next reference (pose
 and feed-forward twist) of franky's Cartesian impedance tracking controller, with a nullspace pull
 towards the home posture so the elbow stays where the plan's IK check assumed. The loop is paced on
-the robot's clock, so a slow simulator slows the plan down instead of skipping targets. Before anything moves the plan must pass the cell's checks
-(workspace, linear and angular speed, distance from the arm, predicted joint margins); while it
+the robot's clock, so a slow simulator slows the plan down instead of skipping targets. Before
+anything moves the plan must pass the cell's checks (workspace, linear and angular speed, distance from the arm, predicted joint margins); while it
 moves, a reflex or any other fault the arm reports, or a joint closing in on its limit, stops the
 arm where it is and the outcome is marked aborted. The gripper is left as it was, so a held object
 is not dropped.
@@ -13,6 +13,7 @@ is not dropped.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import time
 from collections.abc import Callable, Sequence
@@ -73,9 +74,14 @@ class Tracking:
 class FrankaWorld:
     """A real (or franky-sim) Franka cell. Not thread-safe."""
 
-    def __init__(self, cell: CellConfig, *, rig: Any = None,
-                 calibrations: dict[str, CameraCalibration] | None = None,
-                 log: Callable[[str], None] | None = None) -> None:
+    def __init__(
+        self,
+        cell: CellConfig,
+        *,
+        rig: Any = None,
+        calibrations: dict[str, CameraCalibration] | None = None,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
         import franky
 
         self._franky = franky
@@ -84,8 +90,9 @@ class FrankaWorld:
         rc = cell.robot
         realtime = franky.RealtimeConfig.Enforce if rc.realtime else franky.RealtimeConfig.Ignore
         try:
-            self._robot = franky.Robot(rc.ip, relative_dynamics_factor=rc.dynamics_factor,
-                                       realtime_config=realtime)
+            self._robot = franky.Robot(
+                rc.ip, relative_dynamics_factor=rc.dynamics_factor, realtime_config=realtime
+            )
         except Exception as exc:  # franky raises its own NetworkException/RealtimeException types
             raise WorldError(f"cannot connect to the Franka at {rc.ip}: {exc}") from exc
         if self._robot.has_errors:
@@ -137,9 +144,13 @@ class FrankaWorld:
     def robot_state(self) -> RobotState:
         T = self.tcp_matrix()
         width = float(self._gripper.width) if self._gripper is not None else 0.0
-        return RobotState(tcp_position=T[:3, 3].copy(), tcp_quat=matrix_to_quat(T[:3, :3]),
-                          gripper_width=width, gripper_closed=self._gripper_closed,
-                          joint_positions=self.joint_positions())
+        return RobotState(
+            tcp_position=T[:3, 3].copy(),
+            tcp_quat=matrix_to_quat(T[:3, :3]),
+            gripper_width=width,
+            gripper_closed=self._gripper_closed,
+            joint_positions=self.joint_positions(),
+        )
 
     def calibrations(self) -> dict[str, CameraCalibration]:
         return dict(self._calibrations)
@@ -148,13 +159,20 @@ class FrankaWorld:
         names = list(cameras) if cameras is not None else list(self.cameras)
         unknown = [c for c in names if c not in self.cameras]
         if unknown:
-            raise WorldError(f"unknown camera {unknown[0]!r}; this cell has {', '.join(self.cameras) or 'none'}")
+            raise WorldError(
+                f"unknown camera {unknown[0]!r}; this cell has {', '.join(self.cameras) or 'none'}"
+            )
         images: dict[str, NDArray[np.uint8]] = {}
         if names:
             images = dict(self._rig.capture(names).images)
         calib = {c: self._calibrations[c] for c in names if c in self._calibrations}
-        return Observation(images=images, calibrations=calib, robot=self.robot_state(),
-                           timestamp=self.clock(), frame_id=f"franka-{next(self._frames)}")
+        return Observation(
+            images=images,
+            calibrations=calib,
+            robot=self.robot_state(),
+            timestamp=self.clock(),
+            frame_id=f"franka-{next(self._frames)}",
+        )
 
     # --- safety ------------------------------------------------------------------------------
 
@@ -171,8 +189,9 @@ class FrankaWorld:
             for _ in range(iterations):
                 T = np.asarray(model.pose(f.Frame.EndEffector, q, state.F_T_EE, state.EE_T_K).matrix)
                 dp = target[:3, 3] - T[:3, 3]
-                dr = (to_rotation(matrix_to_quat(target[:3, :3])) *
-                      to_rotation(matrix_to_quat(T[:3, :3])).inv()).as_rotvec()
+                dr = (
+                    to_rotation(matrix_to_quat(target[:3, :3])) * to_rotation(matrix_to_quat(T[:3, :3])).inv()
+                ).as_rotvec()
                 err = np.r_[dp, dr]
                 if np.linalg.norm(dp) < 1e-5 and np.linalg.norm(dr) < 1e-4:
                     break
@@ -185,8 +204,10 @@ class FrankaWorld:
         """Every check a plan must pass before the arm moves; raises :class:`WorldError` naming the
         first problem, returns the actions as an array otherwise."""
         if self._robot.has_errors:
-            raise WorldError("the arm reports errors from an earlier fault; call go_home() (which "
-                             "recovers) once the cause is cleared")
+            raise WorldError(
+                "the arm reports errors from an earlier fault; call go_home() (which "
+                "recovers) once the cause is cleared"
+            )
         T = self.tcp_matrix()
         a, why = check_plan(actions, self.workspace, self.control_hz, self.cell.limits, T[:3, 3])
         if why is None:
@@ -210,8 +231,13 @@ class FrankaWorld:
         g = self.cell.robot.gripper
         assert g is not None
         if close:
-            self._gripper.grasp_async(g.grasp_width, g.speed, g.grasp_force, epsilon_inner=g.epsilon_inner,
-                                      epsilon_outer=g.epsilon_outer)
+            self._gripper.grasp_async(
+                g.grasp_width,
+                g.speed,
+                g.grasp_force,
+                epsilon_inner=g.epsilon_inner,
+                epsilon_outer=g.epsilon_outer,
+            )
         else:
             self._gripper.move_async(g.open_width, g.speed)
         self._gripper_closed = close
@@ -224,16 +250,20 @@ class FrankaWorld:
                 self._robot.stop()
         except Exception as exc:  # a robot in reflex refuses the stop command; it is halted already
             self._log(f"stop: {exc}")
-        try:
+        errors = (f.ControlException, f.CommandException, f.InvalidOperationException, RuntimeError)
+        with contextlib.suppress(*errors):
             self._robot.join_motion(timeout=2.0)
-        except (f.ControlException, f.CommandException, f.InvalidOperationException, RuntimeError):
-            pass
 
     def _fault(self, exc: BaseException) -> str:
         return f"the arm stopped: {type(exc).__name__}: {exc}"
 
-    def execute(self, actions: ArrayLike, *, record: Recording | None = None,
-                on_step: Callable[[int], None] | None = None) -> Outcome:
+    def execute(
+        self,
+        actions: ArrayLike,
+        *,
+        record: Recording | None = None,
+        on_step: Callable[[int], None] | None = None,
+    ) -> Outcome:
         a = self.check(actions)
         f = self._franky
         dt = 1.0 / self.control_hz
@@ -244,8 +274,13 @@ class FrankaWorld:
         track = Tracking()
         reason: str | None = None
         motion = None
-        faults = (f.ControlException, f.CommandException, f.NetworkException, f.InvalidOperationException,
-                  RuntimeError)
+        faults = (
+            f.ControlException,
+            f.CommandException,
+            f.NetworkException,
+            f.InvalidOperationException,
+            RuntimeError,
+        )
 
         def observe() -> None:
             if record is not None:
@@ -261,9 +296,12 @@ class FrankaWorld:
             limits = self.cell.robot.joint_limits
             m = self.cell.robot.joint_margin / 2
             motion = f.CartesianImpedanceTrackingMotion(
-                translational_stiffness=kt, rotational_stiffness=kr,
+                translational_stiffness=kt,
+                rotational_stiffness=kr,
                 posture_task=f.PostureTask(np.asarray(self.cell.robot.home, float), POSTURE_STIFFNESS),
-                lower_joint_limits=limits[:, 0] + m, upper_joint_limits=limits[:, 1] - m)
+                lower_joint_limits=limits[:, 0] + m,
+                upper_joint_limits=limits[:, 1] - m,
+            )
             motion.set_reference(f.CartesianReference(target=f.Affine(self.tcp_matrix())))
             self._robot.move(motion, asynchronous=True)
             for i, act in enumerate(a):
@@ -299,8 +337,9 @@ class FrankaWorld:
                 self._halt()
                 T = self.tcp_matrix()
                 track.final_position_error = float(np.linalg.norm(T[:3, 3] - a[-1, :3]))
-                track.final_rotation_error = float((to_rotation(a[-1, 3:7]).inv() *
-                                                    to_rotation(matrix_to_quat(T[:3, :3]))).magnitude())
+                track.final_rotation_error = float(
+                    (to_rotation(a[-1, 3:7]).inv() * to_rotation(matrix_to_quat(T[:3, :3]))).magnitude()
+                )
         except faults as exc:
             reason = self._fault(exc)
         if reason is not None:
@@ -312,21 +351,36 @@ class FrankaWorld:
         episode = None
         if record is not None:
             rows.append(self.robot_state().hold_action() if reason else rows[-1])
-            meta = {**dict(record.metadata), "world": "franka", "robot": self.cell.robot.model,
-                    "tracking": track.summary(),
-                    "aborted": reason is not None}
+            meta = {
+                **dict(record.metadata),
+                "world": "franka",
+                "robot": self.cell.robot.model,
+                "tracking": track.summary(),
+                "aborted": reason is not None,
+            }
             if reason:
                 meta["abort_reason"] = reason
-            episode = Episode(task=record.task, instruction=record.instruction, fps=int(self.control_hz),
-                              frames={c: np.stack(v) for c, v in frames.items()}, actions=np.array(rows),
-                              state=np.array(states), calibration=calib, success=False, metadata=meta)
-        return Outcome(episode=episode, steps=steps, seconds=seconds, aborted=reason is not None, reason=reason)
+            episode = Episode(
+                task=record.task,
+                instruction=record.instruction,
+                fps=int(self.control_hz),
+                frames={c: np.stack(v) for c, v in frames.items()},
+                actions=np.array(rows),
+                state=np.array(states),
+                calibration=calib,
+                success=False,
+                metadata=meta,
+            )
+        return Outcome(
+            episode=episode, steps=steps, seconds=seconds, aborted=reason is not None, reason=reason
+        )
 
     def _track(self, track: Tracking, act: FloatArray) -> None:
         T = self.tcp_matrix()
         track.position_error.append(float(np.linalg.norm(T[:3, 3] - act[:3])))
-        track.rotation_error.append(float((to_rotation(act[3:7]).inv() *
-                                           to_rotation(matrix_to_quat(T[:3, :3]))).magnitude()))
+        track.rotation_error.append(
+            float((to_rotation(act[3:7]).inv() * to_rotation(matrix_to_quat(T[:3, :3]))).magnitude())
+        )
 
     def recover(self) -> bool:
         """Clear the arm's error state (after a reflex) so it accepts motions again."""
@@ -378,8 +432,9 @@ class FrankaWorld:
         self.close()
 
 
-def make_franka_world(cell: CellConfig, *, log: Callable[[str], None] | None = None,
-                      cameras: bool = True) -> FrankaWorld:
+def make_franka_world(
+    cell: CellConfig, *, log: Callable[[str], None] | None = None, cameras: bool = True
+) -> FrankaWorld:
     """The world a cell file describes: arm, gripper, cameras and their calibration.
 
     This is the factory ``tether play --world franka`` uses. Cameras whose cell entry asks for

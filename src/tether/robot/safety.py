@@ -31,8 +31,9 @@ def plan_speed_problem(actions: FloatArray, hz: float, limits: SpeedLimits) -> s
     ang = (rots[:-1].inv() * rots[1:]).magnitude() * hz
     k = int(np.argmax(ang))
     if ang[k] > limits.max_rotation_speed:
-        return (f"plan step {k} turns the TCP at {ang[k]:.2f} rad/s "
-                f"(limit {limits.max_rotation_speed:.2f} rad/s)")
+        return (
+            f"plan step {k} turns the TCP at {ang[k]:.2f} rad/s (limit {limits.max_rotation_speed:.2f} rad/s)"
+        )
     return None
 
 
@@ -40,13 +41,16 @@ def start_problem(actions: FloatArray, tcp_position: FloatArray, limits: SpeedLi
     """Why the plan's first pose is too far from where the arm is (it would lunge), or None."""
     d = float(np.linalg.norm(actions[0, :3] - tcp_position))
     if d > limits.max_start_distance:
-        return (f"the plan starts {d:.3f} m from the arm's TCP (limit {limits.max_start_distance:.3f} m); "
-                f"move the arm there first (go_home, or a plan that begins where the arm is)")
+        return (
+            f"the plan starts {d:.3f} m from the arm's TCP (limit {limits.max_start_distance:.3f} m); "
+            f"move the arm there first (go_home, or a plan that begins where the arm is)"
+        )
     return None
 
 
-def check_plan(actions: object, workspace: Workspace, hz: float, limits: SpeedLimits,
-               tcp_position: FloatArray) -> tuple[FloatArray, str | None]:
+def check_plan(
+    actions: object, workspace: Workspace, hz: float, limits: SpeedLimits, tcp_position: FloatArray
+) -> tuple[FloatArray, str | None]:
     """The actions as an array and the first reason to refuse them (None if they may run).
 
     Shape, NaN and workspace problems raise :class:`~tether.world.WorldError` (from
@@ -73,5 +77,7 @@ class JointGuard:
         j = int(bad[0])
         side = "lower" if q[j] < lo[j] else "upper"
         bound = self.limits[j, 0] if side == "lower" else self.limits[j, 1]
-        return (f"{what}joint {j + 1} at {q[j]:.3f} rad comes within {m:.3f} rad of its {side} limit "
-                f"{bound:.3f} rad")
+        return (
+            f"{what}joint {j + 1} at {q[j]:.3f} rad comes within {m:.3f} rad of its {side} limit "
+            f"{bound:.3f} rad"
+        )

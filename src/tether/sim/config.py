@@ -407,7 +407,8 @@ def _parse_charuco(d: dict[str, Any]) -> CharucoConfig:
         raise ConfigError(f"{p}.marker_length: must be below square_length ({marker} >= {square})")
     dictionary = d.get("dictionary", c.dictionary)
     if not isinstance(dictionary, str) or not dictionary.startswith("DICT_"):
-        raise ConfigError(f"{p}.dictionary: must name an ArUco dictionary such as DICT_5X5_100, got {dictionary!r}")
+        raise ConfigError(f"{p}.dictionary: must name an ArUco dictionary such as DICT_5X5_100, "
+                          f"got {dictionary!r}")
     return CharucoConfig(squares, square, marker, dictionary,
                          _vec(d.get("position", list(c.position)), 3, f"{p}.position"),  # type: ignore[arg-type]
                          _vec(d.get("rpy", list(c.rpy)), 3, f"{p}.rpy"))  # type: ignore[arg-type]
