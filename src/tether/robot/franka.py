@@ -5,10 +5,10 @@ A plan is streamed at the cell's control rate: each 15 Hz action becomes the nex
 and feed-forward twist) of franky's Cartesian impedance tracking controller, with a nullspace pull
 towards the home posture so the elbow stays where the plan's IK check assumed. The loop is paced on
 the robot's clock, so a slow simulator slows the plan down instead of skipping targets. Before
-anything moves the plan must pass the cell's checks (workspace, linear and angular speed, distance from the arm, predicted joint margins); while it
-moves, a reflex or any other fault the arm reports, or a joint closing in on its limit, stops the
-arm where it is and the outcome is marked aborted. The gripper is left as it was, so a held object
-is not dropped.
+anything moves the plan must pass the cell's checks (workspace, linear and angular speed, distance
+from the arm, predicted joint margins); while it moves, a reflex or any other fault the arm reports,
+or a joint closing in on its limit, stops the arm where it is and the outcome is marked aborted. The
+gripper is left as it was, so a held object is not dropped.
 """
 
 from __future__ import annotations
