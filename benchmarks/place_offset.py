@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from tether.dataset import EpisodeDataset
+from tether.data import EpisodeDataset
 from tether.dropoff import release_waypoints
-from tether.evaluation import evaluate_policy
 from tether.sim.config import load_config
+from tether.sim.evaluation import evaluate_policy
 from tether.sim.tasks import LYING_COS
 from tether.sim.world import ObjectPose
 from tether.summary import toggle_waypoints

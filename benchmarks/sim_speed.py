@@ -20,7 +20,6 @@ from tether.sim import tasks
 from tether.sim.config import load_config
 from tether.sim.expert import ScriptedExpert
 from tether.sim.layout import sample_layout
-from tether.sim.rollout import execute
 from tether.sim.world import SimWorld
 
 
@@ -53,9 +52,10 @@ def expert_success(seeds: int) -> dict[str, dict[str, float]]:
         for seed in range(seeds):
             rng = np.random.default_rng(seed)
             world.reset(sample_layout(world, rng, task))
-            start = world.object_poses()
-            _, _ = execute(world, ScriptedExpert(world, rng).plan(task), task, record=False)
-            ok, reason = tasks.evaluate(world, task, start)
+            start = world.truth.snapshot()
+            world.execute(ScriptedExpert(world, rng).plan(task))
+            outcome = world.truth.evaluate(task, start)
+            ok, reason = outcome.success, outcome.reason
             wins += ok
             if not ok:
                 fails.append(f"seed {seed}: {reason}")

@@ -69,7 +69,7 @@ def line_plan(
 
 def main(workdir: Path, out: Path) -> None:
     loopback_only()
-    from tether.dataset import EpisodeDataset
+    from tether.data import EpisodeDataset
     from tether.robot.config import load_cell_config
     from tether.robot.franka import make_franka_world
     from tether.rotations import quat_multiply, yaw_quat

@@ -64,7 +64,7 @@ def session(tmp_path_factory) -> dict:
     cfg = replace(base, cameras=cams)
     res = record_demos("pineapple-table-bowl", 1, 0, work / "demos", config=cfg)
     assert res.successes == 1
-    from tether.dataset import EpisodeDataset
+    from tether.data import EpisodeDataset
 
     ep = EpisodeDataset.open(work / "demos").read(0)
     videos = {}
@@ -141,7 +141,7 @@ def test_warped_demo_runs_end_to_end_and_tracks_the_plan(session):
     assert t["ticks"] == plan["steps"] and t["late_ticks"] < plan["steps"] // 4
     assert t["mean_mm"] < 15.0 and t["max_mm"] < 80.0 and t["final_mm"] < 5.0 and t["max_deg"] < 15.0
     assert r["gripper_width"] > 0.07  # the demo ends with the gripper open again
-    from tether.dataset import EpisodeDataset
+    from tether.data import EpisodeDataset
 
     ds = EpisodeDataset.open(Path(session["_work"]) / "episodes")
     ep = ds.read(r["episode_index"])

@@ -85,7 +85,7 @@ def test_integration_stays_in_the_workspace_and_turns_about_base_axes():
 
 
 def test_keyboard_teleop_in_sim_records_kept_episodes_only(cell, tmp_path):
-    from tether.dataset import EpisodeDataset
+    from tether.data import EpisodeDataset
 
     ds = EpisodeDataset.create(tmp_path / "teleop", 15, {"left": (72, 96), "right": (72, 96)})
     # episode 1: down, close, up, success; episode 2: discarded; episode 3: a short failure

@@ -97,7 +97,7 @@ def demos_teleop(
     Keys: w/s a/d r/f move x/y/z, i/k j/l u/o turn, space toggles the gripper, Enter marks the
     episode a success, x a failure, z (or Backspace) discards it, q quits."""
     try:
-        from tether.dataset import EpisodeDataset
+        from tether.data import EpisodeDataset
         from tether.robot.teleop import KeyboardInput, SpaceMouseInput, TeleopSession
         from tether.tasks import TaskLibrary
 

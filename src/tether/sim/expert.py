@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation, Slerp
 
+from tether import rotations
 from tether.sim import robot
 from tether.sim.ik import TcpIK
 from tether.sim.layout import LEVEL_YAW_OFFSET, footprint, level_corridor_gap, sample_free_xy
@@ -44,8 +44,7 @@ RIM_SIDE_OFFSET_SHELF = (0.0, 10.0)  # picked from the shelf: near the facing wa
 
 def orientation(yaw: float, pitch: float, roll: float = 0.0) -> NDArray[np.float64]:
     """wxyz quaternion of R_z(yaw) R_y(pitch) R_z(roll). pitch=π points the fingers down."""
-    x, y, z, w = Rotation.from_euler("ZYZ", [yaw, pitch, roll]).as_quat()
-    return np.array([w, x, y, z])
+    return rotations.euler_quat("ZYZ", [yaw, pitch, roll])
 
 
 def top_down(yaw: float) -> NDArray[np.float64]:
@@ -58,13 +57,7 @@ def horizontal(yaw: float, tilt_down: float = 0.0) -> NDArray[np.float64]:
 
 
 def approach_axis(quat: NDArray[np.float64]) -> NDArray[np.float64]:
-    w, x, y, z = quat
-    return Rotation.from_quat([x, y, z, w]).as_matrix()[:, 2]
-
-
-def _angle_between(qa: NDArray[np.float64], qb: NDArray[np.float64]) -> float:
-    """Rotation angle (rad) between two wxyz quaternions."""
-    return float(2.0 * np.arccos(np.clip(abs(np.dot(qa, qb)), 0.0, 1.0)))
+    return rotations.up_axis(quat)
 
 
 @dataclass
@@ -112,28 +105,21 @@ def keyframes_to_actions(
     pos, quat, grip = np.asarray(start_pos, float), np.asarray(start_quat, float), OPEN
     for k in keys:
         dist = float(np.linalg.norm(k.pos - pos))
-        r0 = Rotation.from_quat(np.r_[quat[1:], quat[0]])
-        r1 = Rotation.from_quat(np.r_[k.quat[1:], k.quat[0]])
-        ang = float((r0.inv() * r1).magnitude())
+        ang = rotations.angle_between(quat, k.quat)
         duration = max(dist / speed, ang / 1.2, 0.25)
         n = max(int(np.ceil(duration * hz)), 1)
         s = _min_jerk(np.arange(1, n + 1) / n)
-        slerp = Slerp([0.0, 1.0], Rotation.concatenate([r0, r1]))
-        quats = slerp(s).as_quat()
-        for si, qx in zip(s, quats, strict=True):
+        quats = np.atleast_2d(rotations.slerp(quat, k.quat, s))
+        for si, q in zip(s, quats, strict=True):
             p = pos + si * (k.pos - pos)
-            q = np.r_[qx[3], qx[:3]]
             rows.append(np.r_[p, q, grip])
-        pos, quat = k.pos.copy(), np.r_[quats[-1][3], quats[-1][:3]]
+        pos, quat = k.pos.copy(), quats[-1].copy()
         if k.gripper != grip:
             grip = k.gripper
         for _ in range(int(round(k.hold * hz))):
             rows.append(np.r_[pos, quat, grip])
-    # keep quaternion signs continuous
     out = np.array(rows)
-    for i in range(1, len(out)):
-        if np.dot(out[i, 3:7], out[i - 1, 3:7]) < 0:
-            out[i, 3:7] *= -1
+    out[:, 3:7] = rotations.continuous_signs(out[:, 3:7])
     return out
 
 
@@ -439,7 +425,7 @@ class ScriptedExpert:
         # hand's present orientation, else the wrist's big turn spills into joints 1 and 3
         _, q_now = self.world.tcp_pose()
         rolls = [orientation(phi + np.pi, np.pi - lean, r) for r in (np.pi / 2, -np.pi / 2)]
-        q = min(rolls, key=lambda c: _angle_between(c, q_now))
+        q = min(rolls, key=lambda c: rotations.angle_between(c, q_now))
         return tcp, q
 
     def _shelf_hand_room(self, rel: NDArray, quat: NDArray, centre: NDArray) -> float:
@@ -450,7 +436,7 @@ class ScriptedExpert:
         the fruit.
         """
         w = self.world
-        rot = Rotation.from_quat(np.r_[quat[1:], quat[0]]).as_matrix()
+        rot = rotations.quat_to_matrix(quat)
         tcp = centre + rel
         body = tcp - rot[:, 2] * 0.065
         ys = [float((p + rot[:, 1] * o)[1]) for p in (tcp, body) for o in (-0.1, -0.05, 0.05, 0.1)]

@@ -1,0 +1,45 @@
+"""Fixtures shared by several test modules: simulated worlds (slow to build, so a module shares
+one) and small datasets."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from data_helpers import CAMERAS, FPS, make_episode
+from tether.data import EpisodeDataset
+from tether.sim.world import SimWorld
+
+
+@pytest.fixture(scope="module")
+def world():
+    """A world without cameras (physics, kinematics, predicates)."""
+    w = SimWorld(render=False, cameras=[])
+    yield w
+    w.close()
+
+
+@pytest.fixture(scope="module")
+def camera_world():
+    """A world that renders its cameras."""
+    w = SimWorld()
+    yield w
+    w.close()
+
+
+@pytest.fixture(scope="session")
+def two_episode_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("base") / "ds"
+    ds = EpisodeDataset.create(root, FPS, CAMERAS)
+    ds.append(make_episode(0))
+    ds.append(make_episode(1))
+    return root
+
+
+@pytest.fixture
+def ds_copy(two_episode_dataset: Path, tmp_path: Path) -> Path:
+    root = tmp_path / "ds"
+    shutil.copytree(two_episode_dataset, root)
+    return root
