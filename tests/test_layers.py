@@ -5,7 +5,7 @@ from pathlib import Path
 
 import tether
 
-WORLDS_AND_WIRING = {"sim", "robot", "cli", "__init__", "py"}  # py.typed
+WORLDS_AND_WIRING = {"sim", "robot", "cli", "cli_robot", "__init__", "py"}  # py.typed
 
 
 def test_every_method_module_is_under_the_contract():

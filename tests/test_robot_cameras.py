@@ -86,6 +86,24 @@ def test_realsense_playback_gives_factory_intrinsics_frames_and_timestamps(recor
         _rs(recordings, "left", "999")
 
 
+def test_a_recording_plays_every_frame_in_order_even_to_a_late_reader(recordings):
+    # Regression: switching to non-real-time playback after pipeline.start() let the first frames
+    # play in real time and drop, so a reader that came late (a loaded machine) found the short
+    # recording over ("no frame within 5000 ms"). The switch now happens before start().
+    cam = RealSenseCamera(
+        CameraConfig("right", "realsense", W, H, 30, playback=recordings / "right.db3"), timeout_ms=1000
+    )
+    try:
+        time.sleep(0.5)
+        frames = [cam.read() for _ in range(6)]
+        assert [f.number for f in frames] == [0, 1, 2, 3, 4, 5]
+        assert [int(f.image[0, 0, 0]) for f in frames] == [0, 20, 40, 60, 80, 100]
+        with pytest.raises(CameraError, match="no frame within 1000 ms"):
+            cam.read()  # the recording is over: a clear error, not a hang
+    finally:
+        cam.close()
+
+
 def test_rig_synchronises_two_cameras_by_timestamp(recordings):
     from dataclasses import replace
 

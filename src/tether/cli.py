@@ -12,9 +12,9 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from tether import cli_robot as robot_cli
 from tether.errors import TetherError
 from tether.play.config import defaults as play_defaults
-from tether.robot import cli as robot_cli
 
 app = typer.Typer(no_args_is_help=True, help="tether: few-demo trajectory warping and play.")
 sim_app = typer.Typer(no_args_is_help=True, help="The simulated play world.")

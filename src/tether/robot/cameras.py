@@ -83,6 +83,18 @@ class RealSenseCamera:
             config.enable_device(str(cfg.serial))
         config.enable_stream(rs.stream.color, cfg.width, cfg.height, rs.format.rgb8, cfg.fps)
         try:
+            # Resolve first, then start: pipeline.start() reuses the config's resolved profile (its
+            # device), so a recording is switched to non-real-time playback before its reader
+            # thread dispatches a frame. Switched after start(), the first frames are played in
+            # real time and dropped by the pipeline's one-frame queue, and a short recording may
+            # reach its end before the first read (the flaky "no frame within 5000 ms").
+            device = config.resolve(rs.pipeline_wrapper(self._pipeline)).get_device()
+            if cfg.playback is not None:
+                device.as_playback().set_real_time(False)  # every frame, in order
+            else:
+                sensor = device.first_color_sensor()
+                if sensor.supports(rs.option.global_time_enabled):
+                    sensor.set_option(rs.option.global_time_enabled, 1)  # host-aligned stamps for syncing
             profile = self._pipeline.start(config)
         except RuntimeError as exc:
             what = f"recording {cfg.playback}" if cfg.playback else f"serial {cfg.serial}"
@@ -91,12 +103,6 @@ class RealSenseCamera:
                 f"{cfg.fps} fps: {exc}"
             ) from exc
         device = profile.get_device()
-        if cfg.playback is not None:
-            device.as_playback().set_real_time(False)  # deliver every recorded frame, in order
-        else:
-            sensor = device.first_color_sensor()
-            if sensor.supports(rs.option.global_time_enabled):
-                sensor.set_option(rs.option.global_time_enabled, 1)  # host-aligned stamps for syncing
         self.serial = device.get_info(rs.camera_info.serial_number)
         if cfg.serial is not None and self.serial != cfg.serial:
             self._pipeline.stop()
@@ -255,6 +261,7 @@ class CameraRig:
         self.tolerance = tolerance
         self.max_reads = max_reads
         self._intrinsics = dict(intrinsics or {})
+        self._maps: dict[str, tuple[NDArray[np.float32], NDArray[np.float32]]] = {}
 
     @classmethod
     def from_cell(cls, cell: CellConfig, names: Sequence[str] | None = None) -> CameraRig:
@@ -271,6 +278,23 @@ class CameraRig:
     @property
     def names(self) -> list[str]:
         return list(self._cams)
+
+    def undistort(self, name: str, K: FloatArray, distortion: FloatArray) -> None:
+        """Deliver ``name``'s frames undistorted (remapped to the pinhole ``K``)."""
+        import cv2
+
+        cam = self.camera(name)
+        self._maps[name] = cv2.initUndistortRectifyMap(
+            np.asarray(K, float), np.asarray(distortion, float), None, np.asarray(K, float),
+            (cam.width, cam.height), cv2.CV_32FC1)
+
+    def _image(self, name: str, img: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        if name not in self._maps:
+            return img
+        import cv2
+
+        mx, my = self._maps[name]
+        return cv2.remap(img, mx, my, cv2.INTER_LINEAR)
 
     def camera(self, name: str) -> Camera:
         if name not in self._cams:
@@ -294,7 +318,8 @@ class CameraRig:
                 f"ms of each other (timestamps {', '.join(f'{n}={t:.3f}' for n, t in ts.items())} s); "
                 "are their clocks in one domain (global time) and their frame rates equal?"
             )
-        return Capture({n: f.image for n, f in frames.items()}, {n: f.timestamp for n, f in frames.items()})
+        return Capture({n: self._image(n, f.image) for n, f in frames.items()},
+                       {n: f.timestamp for n, f in frames.items()})
 
     def merge_calibrations(
         self, calibrations: Mapping[str, CameraCalibration]

@@ -43,7 +43,7 @@ def realsense_devices() -> list[dict[str, str]]:
 
 
 def check_cell(cell: CellConfig, log: Callable[[str], None] | None = None) -> CheckReport:
-    from tether.robot.calibfile import load_calibrations
+    from tether.calibration.files import load_calibrations
     from tether.robot.cameras import CameraRig
     from tether.robot.franka import FrankaWorld
 

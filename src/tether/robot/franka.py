@@ -26,15 +26,24 @@ from numpy.typing import ArrayLike, NDArray
 from tether.episode import Episode
 from tether.geometry import CameraCalibration
 from tether.robot.config import CellConfig
-from tether.robot.safety import JointGuard, check_plan
+from tether.robot.safety import JointGuard, check_plan, plan_speed_problem
 from tether.rotations import matrix_to_quat, quat_to_matrix, to_rotation
-from tether.world import Observation, Outcome, Recording, RobotState, Workspace, WorldError
+from tether.world import (
+    Observation,
+    Outcome,
+    Recording,
+    RobotState,
+    Workspace,
+    WorldError,
+    check_actions,
+)
 
 FloatArray = NDArray[np.float64]
 
 IMPEDANCE_STIFFNESS = (2000.0, 150.0)  # N/m and Nm/rad of the Cartesian impedance
 SETTLE_TIME = 0.5  # s (robot clock) the last target is held before the controller stops
 POSTURE_STIFFNESS = 10.0  # Nm/rad of the nullspace pull towards the home joints
+CLOCK_STALL_S = 2.0  # s of wall time without robot-clock progress that count as a lost connection
 
 
 def pose_matrix(position: ArrayLike, quat_wxyz: ArrayLike) -> FloatArray:
@@ -42,6 +51,10 @@ def pose_matrix(position: ArrayLike, quat_wxyz: ArrayLike) -> FloatArray:
     T[:3, :3] = quat_to_matrix(quat_wxyz)
     T[:3, 3] = np.asarray(position, dtype=np.float64)
     return T
+
+
+def _angle(tcp: FloatArray, target: FloatArray) -> float:
+    return float((to_rotation(target[3:7]).inv() * to_rotation(matrix_to_quat(tcp[:3, :3]))).magnitude())
 
 
 @dataclass
@@ -54,6 +67,14 @@ class Tracking:
     final_position_error: float = float("nan")
     final_rotation_error: float = float("nan")
     late_ticks: int = 0  # ticks that started after their deadline (slow cameras, busy host)
+
+    def add(self, tcp: FloatArray, target: FloatArray) -> None:
+        self.position_error.append(float(np.linalg.norm(tcp[:3, 3] - target[:3])))
+        self.rotation_error.append(_angle(tcp, target))
+
+    def settled(self, tcp: FloatArray, target: FloatArray) -> None:
+        self.final_position_error = float(np.linalg.norm(tcp[:3, 3] - target[:3]))
+        self.final_rotation_error = _angle(tcp, target)
 
     def summary(self) -> dict[str, float]:
         p = np.asarray(self.position_error) * 1000
@@ -154,6 +175,17 @@ class FrankaWorld:
 
     def calibrations(self) -> dict[str, CameraCalibration]:
         return dict(self._calibrations)
+
+    def factory_intrinsics(self) -> dict[str, FloatArray]:
+        """K of every camera that reports one itself (RealSense), for calibrating extrinsics."""
+        if self._rig is None:
+            return {}
+        out = {}
+        for c in self.cameras:
+            K = self._rig.camera(c).factory_intrinsics()
+            if K is not None:
+                out[c] = np.asarray(K, float)
+        return out
 
     def observe(self, cameras: Sequence[str] | None = None) -> Observation:
         names = list(cameras) if cameras is not None else list(self.cameras)
@@ -257,6 +289,11 @@ class FrankaWorld:
     def _fault(self, exc: BaseException) -> str:
         return f"the arm stopped: {type(exc).__name__}: {exc}"
 
+    def _faults(self) -> tuple[type[BaseException], ...]:
+        f = self._franky
+        return (f.ControlException, f.CommandException, f.NetworkException, f.InvalidOperationException,
+                RuntimeError)
+
     def execute(
         self,
         actions: ArrayLike,
@@ -264,23 +301,17 @@ class FrankaWorld:
         record: Recording | None = None,
         on_step: Callable[[int], None] | None = None,
     ) -> Outcome:
-        a = self.check(actions)
-        f = self._franky
-        dt = 1.0 / self.control_hz
+        """Run a plan through one controller session. A plan that fails a check is refused before
+        any motion: the outcome is aborted with no step taken, as in the simulator."""
+        try:
+            a = self.check(actions)
+        except WorldError as exc:
+            self._log(str(exc))
+            return Outcome(None, 0, 0.0, aborted=True, reason=str(exc))
         frames: dict[str, list[NDArray[np.uint8]]] = {c: [] for c in self.cameras}
         states: list[FloatArray] = []
         rows: list[FloatArray] = []
         calib = self.calibrations() if record else {}
-        track = Tracking()
-        reason: str | None = None
-        motion = None
-        faults = (
-            f.ControlException,
-            f.CommandException,
-            f.NetworkException,
-            f.InvalidOperationException,
-            RuntimeError,
-        )
 
         def observe() -> None:
             if record is not None:
@@ -289,73 +320,31 @@ class FrankaWorld:
                     frames[c].append(img)
                 states.append(obs.robot.vector())
 
-        t0 = self.clock()
-        steps = 0
-        try:
-            kt, kr = IMPEDANCE_STIFFNESS
-            limits = self.cell.robot.joint_limits
-            m = self.cell.robot.joint_margin / 2
-            motion = f.CartesianImpedanceTrackingMotion(
-                translational_stiffness=kt,
-                rotational_stiffness=kr,
-                posture_task=f.PostureTask(np.asarray(self.cell.robot.home, float), POSTURE_STIFFNESS),
-                lower_joint_limits=limits[:, 0] + m,
-                upper_joint_limits=limits[:, 1] - m,
-            )
-            motion.set_reference(f.CartesianReference(target=f.Affine(self.tcp_matrix())))
-            self._robot.move(motion, asynchronous=True)
+        ctl = _Controller(self)
+        reason = ctl.start()
+        if reason is None:
             for i, act in enumerate(a):
                 observe()
                 rows.append(act)
-                nxt = a[i + 1] if i + 1 < len(a) else act
-                v = (nxt[:3] - act[:3]) / dt
-                motion.set_reference(f.CartesianReference(self._affine(act), f.Twist(v, np.zeros(3))))
-                self._command_gripper(bool(act[7] >= 0.5))
-                steps = i + 1
-                if on_step is not None:
+                reason = ctl.send(act, a[i + 1] if i + 1 < len(a) else act)
+                if reason is None and on_step is not None:
                     on_step(i)
-                deadline = t0 + (i + 1) * dt
-                if self.clock() > deadline:
-                    track.late_ticks += 1
-                while self.clock() < deadline:
-                    self._robot.poll_motion()
-                    time.sleep(0.001)
-                self._robot.poll_motion()
-                if self._robot.has_errors:
-                    raise f.ControlException("the arm reports errors")
-                q = self.joint_positions()
-                why = self._guard.problem(q, measured=True, what=f"step {i}: ")
-                if why:
-                    reason = f"stopped: {why}"
+                reason = reason or ctl.wait()
+                if reason is not None:
                     break
-                self._track(track, act)
-            if reason is None:
-                end = self.clock() + SETTLE_TIME  # let the controller pull onto the last target
-                while self.clock() < end:
-                    self._robot.poll_motion()
-                    time.sleep(0.002)
-                self._halt()
-                T = self.tcp_matrix()
-                track.final_position_error = float(np.linalg.norm(T[:3, 3] - a[-1, :3]))
-                track.final_rotation_error = float(
-                    (to_rotation(a[-1, 3:7]).inv() * to_rotation(matrix_to_quat(T[:3, :3]))).magnitude()
-                )
-        except faults as exc:
-            reason = self._fault(exc)
-        if reason is not None:
-            self._halt()
-            self._log(reason)
-        self.last_tracking = track
-        seconds = self.clock() - t0
-        observe()
+            else:
+                reason = ctl.finish(a[-1])
+        ctl.stop(reason)
+        self.last_tracking = ctl.track
         episode = None
         if record is not None:
-            rows.append(self.robot_state().hold_action() if reason else rows[-1])
+            observe()
+            rows.append(self.robot_state().hold_action() if reason or not rows else rows[-1])
             meta = {
                 **dict(record.metadata),
                 "world": "franka",
                 "robot": self.cell.robot.model,
-                "tracking": track.summary(),
+                "tracking": ctl.track.summary(),
                 "aborted": reason is not None,
             }
             if reason:
@@ -371,16 +360,15 @@ class FrankaWorld:
                 success=False,
                 metadata=meta,
             )
-        return Outcome(
-            episode=episode, steps=steps, seconds=seconds, aborted=reason is not None, reason=reason
-        )
+        return Outcome(episode=episode, steps=ctl.steps, seconds=ctl.seconds, aborted=reason is not None,
+                       reason=reason)
 
-    def _track(self, track: Tracking, act: FloatArray) -> None:
-        T = self.tcp_matrix()
-        track.position_error.append(float(np.linalg.norm(T[:3, 3] - act[:3])))
-        track.rotation_error.append(
-            float((to_rotation(act[3:7]).inv() * to_rotation(matrix_to_quat(T[:3, :3]))).magnitude())
-        )
+    def stream(self) -> FrankaStream:
+        """A controller session fed one target per tick (teleoperation); see :class:`FrankaStream`."""
+        if self._robot.has_errors:
+            raise WorldError("the arm reports errors from an earlier fault; call go_home() (which "
+                             "recovers) once the cause is cleared")
+        return FrankaStream(self)
 
     def recover(self) -> bool:
         """Clear the arm's error state (after a reflex) so it accepts motions again."""
@@ -409,8 +397,9 @@ class FrankaWorld:
     def settle(self, speed: float = 2e-3, timeout: float = 2.0) -> bool:
         """Wait (robot clock) until every joint moves slower than ``speed`` rad/s for 50 ms."""
         end = self.clock() + timeout
+        wall_end = time.monotonic() + timeout * 4 + CLOCK_STALL_S
         still_since = None
-        while (now := self.clock()) < end:
+        while (now := self.clock()) < end and time.monotonic() < wall_end:
             if float(np.abs(self._robot.current_joint_velocities).max()) < speed:
                 still_since = now if still_since is None else still_since
                 if now - still_since >= 0.05:
@@ -433,27 +422,209 @@ class FrankaWorld:
 
 
 def make_franka_world(
-    cell: CellConfig, *, log: Callable[[str], None] | None = None, cameras: bool = True
+    cell: CellConfig,
+    *,
+    log: Callable[[str], None] | None = None,
+    cameras: bool = True,
+    undistort: bool = True,
 ) -> FrankaWorld:
     """The world a cell file describes: arm, gripper, cameras and their calibration.
 
     This is the factory ``tether play --world franka`` uses. Cameras whose cell entry asks for
     factory intrinsics get them from the device, with the extrinsics from the calibration file.
+    Cameras whose calibration has lens distortion deliver undistorted frames (the method's cameras
+    are pinholes), unless ``undistort=False`` (calibration itself wants the raw frames).
     """
-    from tether.robot.calibfile import load_calibrations
+    from tether.calibration.files import load_calibrations, load_distortion
     from tether.robot.cameras import CameraRig
 
-    rig = CameraRig.from_cell(cell) if cameras else None
     calibs: dict[str, CameraCalibration] = {}
+    distortion: dict[str, FloatArray] = {}
     if cell.calibration is not None and cell.calibration.is_file():
         calibs = load_calibrations(cell.calibration)
+        distortion = load_distortion(cell.calibration) if undistort else {}
     elif cell.calibration is not None and log is not None:
         log(f"no calibration file at {cell.calibration} yet: observations carry no calibration")
-    if rig is not None:
-        calibs = rig.merge_calibrations(calibs)
+    rig = CameraRig.from_cell(cell) if cameras else None
     try:
+        if rig is not None:
+            calibs = rig.merge_calibrations(calibs)
+            for cam, d in distortion.items():
+                if cam in calibs:
+                    rig.undistort(cam, calibs[cam].K, d)
         return FrankaWorld(cell, rig=rig, calibrations=calibs, log=log)
     except Exception:
         if rig is not None:
             rig.close()
         raise
+
+
+class _Controller:
+    """One Cartesian impedance tracking session: started once at the arm's pose, fed one target
+    per tick, paced on the robot's clock (a slow simulator slows the plan instead of skipping
+    targets), and checked for faults and joint limits after every tick."""
+
+    def __init__(self, world: FrankaWorld) -> None:
+        self.world = world
+        self.f = world._franky
+        self.robot = world._robot
+        self.dt = 1.0 / world.control_hz
+        self.track = Tracking()
+        self.steps = 0
+        self.t0 = world.clock()
+        self.motion: Any = None
+        self.last: FloatArray | None = None
+
+    @property
+    def seconds(self) -> float:
+        return self.world.clock() - self.t0
+
+    def start(self) -> str | None:
+        f, w = self.f, self.world
+        kt, kr = IMPEDANCE_STIFFNESS
+        limits = w.cell.robot.joint_limits
+        m = w.cell.robot.joint_margin / 2
+        try:
+            self.motion = f.CartesianImpedanceTrackingMotion(
+                translational_stiffness=kt,
+                rotational_stiffness=kr,
+                posture_task=f.PostureTask(np.asarray(w.cell.robot.home, float), POSTURE_STIFFNESS),
+                lower_joint_limits=limits[:, 0] + m,
+                upper_joint_limits=limits[:, 1] - m,
+            )
+            self.motion.set_reference(f.CartesianReference(target=f.Affine(w.tcp_matrix())))
+            self.robot.move(self.motion, asynchronous=True)
+        except w._faults() as exc:
+            return w._fault(exc)
+        self.t0 = w.clock()
+        return None
+
+    def send(self, act: FloatArray, nxt: FloatArray | None = None) -> str | None:
+        """Make ``act`` the reference, with the feed-forward velocity towards ``nxt`` (a plan's
+        next action) or from the last target (a stream), and command the gripper."""
+        f, w = self.f, self.world
+        if nxt is not None:
+            v = (nxt[:3] - act[:3]) / self.dt
+        else:
+            v = (act[:3] - (self.last if self.last is not None else act)[:3]) / self.dt
+        try:
+            self.motion.set_reference(f.CartesianReference(w._affine(act), f.Twist(v, np.zeros(3))))
+            w._command_gripper(bool(act[7] >= 0.5))
+        except w._faults() as exc:
+            return w._fault(exc)
+        self.last = act
+        self.steps += 1
+        return None
+
+    def _hold_until(self, deadline: float) -> None:
+        """Poll the motion until the robot clock reaches ``deadline``; a robot clock that stops
+        (no state from the arm) is a network fault, not a reason to wait forever."""
+        w = self.world
+        wall_end = time.monotonic() + max(deadline - w.clock(), 0.0) * 4 + CLOCK_STALL_S
+        while w.clock() < deadline:
+            self.robot.poll_motion()
+            if time.monotonic() > wall_end:
+                raise self.f.NetworkException("the robot's clock stopped (no state from the arm)")
+            time.sleep(0.001)
+        self.robot.poll_motion()
+        if self.robot.has_errors:
+            raise self.f.ControlException("the arm reports errors")
+
+    def wait(self) -> str | None:
+        """Wait for this tick's deadline; a reason if the arm faulted or a joint came too close to
+        its limit (otherwise the tracking error is recorded)."""
+        w = self.world
+        deadline = self.t0 + self.steps * self.dt
+        try:
+            if w.clock() > deadline:
+                self.track.late_ticks += 1
+            self._hold_until(deadline)
+        except w._faults() as exc:
+            return w._fault(exc)
+        why = w._guard.problem(w.joint_positions(), measured=True, what=f"step {self.steps - 1}: ")
+        if why:
+            return f"stopped: {why}"
+        if self.last is not None:
+            self.track.add(w.tcp_matrix(), self.last)
+        return None
+
+    def finish(self, last: FloatArray) -> str | None:
+        """Hold the last target for :data:`SETTLE_TIME` and record where the arm settled."""
+        w = self.world
+        try:
+            self._hold_until(w.clock() + SETTLE_TIME)
+        except w._faults() as exc:
+            return w._fault(exc)
+        self.track.settled(w.tcp_matrix(), last)
+        return None
+
+    def stop(self, reason: str | None) -> None:
+        self.world._halt()
+        if reason is not None:
+            self.world._log(reason)
+
+
+class FrankaStream:
+    """Teleoperation's control path: one controller session fed a new target every tick.
+
+    ``send`` checks the target (finite, inside the workspace, within the speed limits of the last
+    one), makes it the reference and returns at the tick's deadline on the robot's clock. Once the
+    arm faults, a joint nears its limit or a target is refused, the arm is halted where it is and
+    every later ``send`` returns the same reason; ``close`` halts and reports the outcome.
+    """
+
+    def __init__(self, world: FrankaWorld) -> None:
+        self.world = world
+        self._ctl = _Controller(world)
+        self.reason: str | None = self._ctl.start()
+        self._closed = False
+        if self.reason is not None:
+            self._ctl.stop(self.reason)
+
+    def _refusal(self, action: FloatArray) -> str | None:
+        w = self.world
+        try:
+            check_actions(action[None], w.workspace)
+        except WorldError as exc:
+            return f"target refused: {exc}"
+        prev = self._ctl.last if self._ctl.last is not None else w.robot_state().hold_action()
+        why = plan_speed_problem(np.vstack([prev, action]), w.control_hz, w.cell.limits)
+        return f"target refused: {why}" if why else None
+
+    def send(self, action: ArrayLike) -> str | None:
+        """Track ``action`` for one tick; None while the stream runs, the reason once it stopped."""
+        if self._closed:
+            return self.reason or "the stream is closed"
+        if self.reason is not None:
+            return self.reason
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (8,):
+            raise WorldError(f"a streamed action has 8 values (xyz, wxyz, gripper), got shape {a.shape}")
+        why = self._refusal(a) or self._ctl.send(a) or self._ctl.wait()
+        if why is not None:
+            self.reason = why
+            self._ctl.stop(why)
+        return self.reason
+
+    @property
+    def steps(self) -> int:
+        return self._ctl.steps
+
+    @property
+    def tracking(self) -> Tracking:
+        return self._ctl.track
+
+    def close(self) -> Outcome:
+        if not self._closed:
+            self._closed = True
+            if self.reason is None:
+                self._ctl.stop(None)
+            self.world.last_tracking = self._ctl.track
+        return Outcome(None, self._ctl.steps, self._ctl.seconds, aborted=self.reason is not None,
+                       reason=self.reason)
+
+    def __enter__(self) -> FrankaStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

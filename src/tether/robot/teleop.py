@@ -10,6 +10,7 @@ are appended (atomically) to the dataset.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -19,7 +20,7 @@ from numpy.typing import NDArray
 
 from tether.episode import Episode
 from tether.rotations import axis_angle_quat, quat_multiply
-from tether.world import Observation
+from tether.world import Observation, Outcome, World, WorldError
 
 FloatArray = NDArray[np.float64]
 
@@ -29,6 +30,11 @@ class Command:
     twist: FloatArray = field(default_factory=lambda: np.zeros(6))  # vx, vy, vz (m/s), wx, wy, wz (rad/s)
     toggle_gripper: bool = False
     end: str | None = None  # "success", "failure", "discard" or "quit"
+
+    @property
+    def moves(self) -> bool:
+        """Whether the command asks the arm (or gripper) to do something."""
+        return bool(self.toggle_gripper or np.any(self.twist != 0))
 
 
 class TeleopInput(Protocol):
@@ -152,7 +158,7 @@ class SpaceMouseInput:
 
             device = pyspacemouse.open()
             if not device:
-                raise RuntimeError(
+                raise WorldError(
                     "no SpaceMouse found (is it plugged in and readable: udev rule for hidraw?)"
                 )
         self._dev = device
@@ -183,21 +189,81 @@ def integrate(action: FloatArray, cmd: Command, dt: float, lo: FloatArray, hi: F
     return out
 
 
+class ActionStream(Protocol):
+    """A world's control path for one target per tick: ``send`` returns None while it runs and the
+    reason once it stopped; ``close`` ends it. ``FrankaWorld.stream()`` gives one."""
+
+    def send(self, action: FloatArray) -> str | None: ...
+
+    def close(self) -> Outcome: ...
+
+
+class ExecuteStream:
+    """The stream of a world that has none of its own (the simulator): each tick one ``execute``
+    of a single action, paced to the wall clock when ``realtime`` so a person can steer it."""
+
+    def __init__(self, world: World, realtime: bool = True) -> None:
+        self.world = world
+        self.realtime = realtime
+        self.reason: str | None = None
+        self.steps = 0
+        self.seconds = 0.0
+        self._t0 = time.monotonic()
+
+    def send(self, action: FloatArray) -> str | None:
+        if self.reason is None:
+            o = self.world.execute(np.asarray(action, float)[None])
+            self.steps += o.steps
+            self.seconds += o.seconds
+            if o.aborted:
+                self.reason = o.reason or "the world aborted the step"
+            elif self.realtime:
+                delay = self._t0 + self.steps / float(self.world.control_hz) - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+        return self.reason
+
+    def close(self) -> Outcome:
+        return Outcome(None, self.steps, self.seconds, aborted=self.reason is not None, reason=self.reason)
+
+
+def open_stream(world: World, realtime: bool = True) -> ActionStream:
+    """The world's own stream when it has one (a controller that stays up between targets), else
+    one ``execute`` per tick."""
+    stream = getattr(world, "stream", None)
+    return stream() if callable(stream) else ExecuteStream(world, realtime)
+
+
+class EpisodeNotes(Protocol):
+    """What a world adds to a teleoperated episode's metadata: told the first observation, asked
+    at the end (the simulator adds its scene record and its own verdict, marked privileged)."""
+
+    def start(self, observation: Observation) -> None: ...
+
+    def finish(self, observation: Observation) -> dict[str, Any]: ...
+
+
 @dataclass
 class TeleopResult:
     kept: list[int] = field(default_factory=list)  # dataset indices
     discarded: int = 0
     successes: int = 0
+    aborted: int = 0
     quit: bool = False
 
 
 class TeleopSession:
-    """Operator-driven episodes in any world that can take one action at a time (``step``) or a
-    short plan (``execute``): the simulated world, or a Franka cell."""
+    """Operator-driven episodes in any :class:`~tether.world.World`, through the world's stream.
+
+    An episode starts at the operator's first motion (so waiting is not recorded) and ends with
+    the operator's mark: success, failure, discard or quit. A stream that stops (a fault, a
+    target refused) ends it too, kept as an aborted failure. Kept episodes are appended to the
+    dataset (atomically); discarded ones leave no trace.
+    """
 
     def __init__(
         self,
-        world: Any,
+        world: World,
         device: TeleopInput,
         dataset: Any,
         task: str,
@@ -206,49 +272,86 @@ class TeleopSession:
         max_steps: int = 15 * 120,
         view: Callable[[Observation, FloatArray], None] | None = None,
         metadata: dict[str, Any] | None = None,
+        notes: EpisodeNotes | None = None,
+        realtime: bool = True,
     ) -> None:
         self.world, self.device, self.dataset = world, device, dataset
         self.task, self.instruction = task, instruction
         self.max_steps = max_steps
         self.view = view
         self.metadata = dict(metadata or {})
+        self.notes = notes
+        self.realtime = realtime
         ws = world.workspace
         self._lo, self._hi = np.asarray(ws.minimum, float), np.asarray(ws.maximum, float)
 
-    def _step(self, action: FloatArray) -> None:
-        if hasattr(self.world, "step"):
-            self.world.step(action)
-        else:
-            self.world.execute(action[None])
+    def _first_move(self) -> Command:
+        """Poll until the operator moves (or ends the episode before it began)."""
+        dt = 1.0 / float(self.world.control_hz)
+        while True:
+            cmd = self.device.poll()
+            if cmd.end is not None or cmd.moves:
+                return cmd
+            if self.realtime:
+                time.sleep(dt)
 
     def episode(self) -> tuple[Episode | None, str]:
-        """Run one episode until the operator ends it; returns (episode or None, how it ended)."""
+        """Run one episode until the operator ends it; returns (episode or None, how it ended:
+        success, failure, discard, quit or aborted)."""
         dt = 1.0 / float(self.world.control_hz)
+        cmd = self._first_move()
+        if cmd.end is not None:
+            return None, "quit" if cmd.end == "quit" else "discard"
         obs = self.world.observe()
+        if self.notes is not None:
+            self.notes.start(obs)
         action = obs.robot.hold_action()
         frames: dict[str, list[NDArray[np.uint8]]] = {c: [] for c in obs.images}
         states, rows = [], []
-        end = "failure"
-        for _ in range(self.max_steps):
-            cmd = self.device.poll()
-            if cmd.end is not None:
-                end = cmd.end
-                break
-            action = integrate(action, cmd, dt, self._lo, self._hi)
-            for c, img in obs.images.items():
-                frames[c].append(img)
-            states.append(obs.robot.vector())
-            rows.append(action.copy())
-            self._step(action)
-            obs = self.world.observe()
-            if self.view is not None:
-                self.view(obs, action)
-        if end in ("discard", "quit") or len(rows) < 1:
+        end, reason = "failure", None
+        stream = open_stream(self.world, self.realtime)
+        try:
+            for step in range(self.max_steps):
+                if step:
+                    cmd = self.device.poll()
+                if cmd.end is not None:
+                    end = cmd.end
+                    break
+                action = integrate(action, cmd, dt, self._lo, self._hi)
+                for c, img in obs.images.items():
+                    frames[c].append(img)
+                states.append(obs.robot.vector())
+                rows.append(action.copy())
+                reason = stream.send(action)
+                obs = self.world.observe()
+                if self.view is not None:
+                    self.view(obs, action)
+                if reason is not None:
+                    end = "aborted"
+                    break
+        finally:
+            outcome = stream.close()
+        if end in ("discard", "quit"):
             return None, end
         for c, img in obs.images.items():
             frames[c].append(img)
         states.append(obs.robot.vector())
-        rows.append(action.copy())
+        rows.append(obs.robot.hold_action() if reason else action.copy())
+        meta: dict[str, Any] = {
+            **self.metadata,
+            "source": "teleop",
+            "device": type(self.device).__name__,
+            "success_by": "operator",
+            "aborted": outcome.aborted,
+            "stream": {"steps": outcome.steps, "seconds": round(outcome.seconds, 3)},
+        }
+        if reason:
+            meta["abort_reason"] = reason
+        tracking = getattr(stream, "tracking", None)
+        if tracking is not None:
+            meta["tracking"] = tracking.summary()
+        if self.notes is not None:
+            meta.update(self.notes.finish(obs))
         ep = Episode(
             task=self.task,
             instruction=self.instruction,
@@ -258,16 +361,13 @@ class TeleopSession:
             state=np.array(states),
             calibration=dict(obs.calibrations),
             success=end == "success",
-            metadata={
-                **self.metadata,
-                "source": "teleop",
-                "device": type(self.device).__name__,
-                "success_by": "operator",
-            },
+            metadata=meta,
         )
         return ep, end
 
     def run(self, episodes: int, between: Callable[[int], None] | None = None) -> TeleopResult:
+        """Up to ``episodes`` episodes (a quit ends early); ``between(k)`` runs after episode k
+        (go home, reset the scene)."""
         res = TeleopResult()
         for k in range(episodes):
             ep, end = self.episode()
@@ -279,12 +379,42 @@ class TeleopSession:
             else:
                 res.kept.append(self.dataset.append(ep))
                 res.successes += int(ep.success)
-            if between is not None:
+                res.aborted += int(end == "aborted")
+            if between is not None and k + 1 < episodes:
                 between(k)
         return res
 
 
+SCRIPT_KEYS = {"space": " ", "enter": "\r", "backspace": "\x7f", "esc": "\x1b", "-": ""}
+
+
+def parse_script(text: str) -> list[str]:
+    """A key script: one line per tick, ``KEYS [xN]`` (N ticks). KEYS is single-character keys,
+    or ``space``, ``enter``, ``backspace``, ``esc``, joined by ``+`` for several at once; ``-``
+    is a tick with no key. ``#`` starts a comment. E.g. ``f x10`` / ``space`` / ``r+w x3`` / ``enter``."""
+    ticks: list[str] = []
+    for n, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = line.split()
+        if len(parts) > 2 or (len(parts) == 2 and not (parts[1].startswith("x") and parts[1][1:].isdigit())):
+            raise ValueError(f"key script line {n}: expected 'KEYS [xN]', got {raw!r}")
+        keys = ""
+        for k in parts[0].split("+"):
+            if k in SCRIPT_KEYS:
+                keys += SCRIPT_KEYS[k]
+            elif len(k) == 1:
+                keys += k
+            else:
+                raise ValueError(f"key script line {n}: unknown key {k!r} (one character, or "
+                                 f"{', '.join(SCRIPT_KEYS)})")
+        ticks.extend([keys] * (int(parts[1][1:]) if len(parts) == 2 else 1))
+    return ticks
+
+
 def scripted_keys(script: Iterable[str]) -> Callable[[], list[str]]:
-    """A key source replaying ``script``: one string of keys per tick (tests, demos)."""
+    """A key source replaying ``script`` (one string of keys per tick); once it runs out it
+    presses q (quit), so a replay always ends."""
     it: Iterator[str] = iter(script)
-    return lambda: list(next(it, ""))
+    return lambda: list(next(it, "q"))

@@ -75,11 +75,16 @@ class TableConfig:
     texture: str
 
 
+CHARUCO_MOUNTS = ("table", "gripper")
+
+
 @dataclass(frozen=True)
 class CharucoConfig:
-    """A ChArUco calibration board (a thin textured plate, visual only) on a mocap body: off unless
-    the scene file has a ``[charuco]`` table. ``position``/``rpy`` place the board frame (OpenCV's:
-    origin at a corner, z into the board); rpy in degrees, extrinsic xyz."""
+    """A ChArUco calibration board (a thin textured plate, visual only): off unless the scene file
+    has a ``[charuco]`` table. ``position``/``rpy`` place the board frame (OpenCV's: origin at a
+    corner, z into the board; rpy in degrees, extrinsic xyz): in the world for ``mount = "table"``
+    (a mocap body a calibration step may move), in the TCP frame for ``mount = "gripper"`` (held
+    by the hand, for hand-eye calibration)."""
 
     squares: tuple[int, int] = (7, 5)
     square_length: float = 0.04
@@ -87,6 +92,7 @@ class CharucoConfig:
     dictionary: str = "DICT_5X5_100"
     position: tuple[float, float, float] = (0.35, 0.14, 0.001)
     rpy: tuple[float, float, float] = (180.0, 0.0, 0.0)  # face up on the table
+    mount: str = "table"  # or "gripper"
 
 
 @dataclass(frozen=True)
@@ -394,7 +400,7 @@ def parse_config(data: dict[str, Any], source: str = "<dict>") -> SceneConfig:
 
 def _parse_charuco(d: dict[str, Any]) -> CharucoConfig:
     p = "charuco"
-    _unknown(d, {"squares", "square_length", "marker_length", "dictionary", "position", "rpy"}, p)
+    _unknown(d, {"squares", "square_length", "marker_length", "dictionary", "position", "rpy", "mount"}, p)
     c = CharucoConfig()
     sq = d.get("squares", list(c.squares))
     squares = (_int(sq[0], f"{p}.squares[0]", lo=2), _int(sq[1], f"{p}.squares[1]", lo=2)) \
@@ -411,7 +417,8 @@ def _parse_charuco(d: dict[str, Any]) -> CharucoConfig:
                           f"got {dictionary!r}")
     return CharucoConfig(squares, square, marker, dictionary,
                          _vec(d.get("position", list(c.position)), 3, f"{p}.position"),  # type: ignore[arg-type]
-                         _vec(d.get("rpy", list(c.rpy)), 3, f"{p}.rpy"))  # type: ignore[arg-type]
+                         _vec(d.get("rpy", list(c.rpy)), 3, f"{p}.rpy"),  # type: ignore[arg-type]
+                         _choice(d.get("mount", c.mount), CHARUCO_MOUNTS, f"{p}.mount"))
 
 
 def load_config(path: str | Path | None = None) -> SceneConfig:

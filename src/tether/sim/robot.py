@@ -77,8 +77,9 @@ def panda_assets() -> str:
 
 
 def panda_body(wrist_camera: str | None = None, wrist_pos=(0.06, 0.0, 0.02), wrist_fovy=75.0,
-               fingers: bool = True) -> str:
-    """The kinematic tree from the base (at the world origin) to the fingertips."""
+               fingers: bool = True, hand_extra: str = "") -> str:
+    """The kinematic tree from the base (at the world origin) to the fingertips; ``hand_extra``
+    is XML added to the hand body (a calibration board it holds)."""
     cam = ""
     if wrist_camera:
         # MuJoCo cameras look along their -z; point it along the hand's +z (the approach axis).
@@ -145,6 +146,7 @@ def panda_body(wrist_camera: str | None = None, wrist_pos=(0.06, 0.0, 0.02), wri
                       <site name="{TCP_SITE}" pos="0 0 {TCP_OFFSET}" size="0.006" rgba="1 0 0 0.6"
                             group="4"/>
                       {cam}
+                      {hand_extra}
                       {finger_xml}
                     </body>
                   </body>

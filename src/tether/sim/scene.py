@@ -240,17 +240,32 @@ def _shelf_xml(cfg: SceneConfig, tex_path: Path) -> str:
 
 
 CHARUCO_BODY = "charuco_board"
+CHARUCO_GEOM = "charuco_plate"
 CHARUCO_THICKNESS = 0.002
 
 
-def charuco_xml(cfg: SceneConfig) -> tuple[str, str]:
-    """(asset XML, body XML) of the scene's ChArUco board; empty without one. The texture is the
-    board cv2.aruco draws, written once; the box's top face shows it with the board frame at the
-    face's (-x, +y) corner, x along +x, y along -y (see :func:`tether.sim.charuco.geom_from_board`)."""
+def plate_from_board(width: float, height: float) -> np.ndarray:
+    """The board frame in the plate geom's frame: the top face's (-x, +y) corner, x along +x, y
+    along -y, z down into the plate (how MuJoCo lays a 2-D texture on a box's top face)."""
+    T = np.diag([1.0, -1.0, -1.0, 1.0])
+    T[:3, 3] = (-width / 2, height / 2, CHARUCO_THICKNESS / 2)
+    return T
+
+
+def _pose_attrs(T: np.ndarray) -> str:
+    q = rotations.matrix_to_quat(T[:3, :3])
+    return f'pos="{T[0, 3]:.6g} {T[1, 3]:.6g} {T[2, 3]:.6g}" quat="{q[0]:.8g} {q[1]:.8g} {q[2]:.8g} {q[3]:.8g}"'
+
+
+def charuco_xml(cfg: SceneConfig) -> tuple[str, str, str]:
+    """(asset XML, world body XML, hand geom XML) of the scene's ChArUco board; empty without
+    one. The texture is the board cv2.aruco draws, written once. On the table the board is a
+    mocap body at its configured pose; in the gripper a geom of the hand at its pose in the TCP
+    frame."""
     c = cfg.charuco
     if c is None:
-        return "", ""
-    from tether.robot.charuco import CharucoSpec
+        return "", "", ""
+    from tether.calibration.board import CharucoSpec
 
     spec = CharucoSpec(c.squares, c.square_length, c.marker_length, c.dictionary)
     key = hashlib.sha1(repr(spec.to_dict()).encode()).hexdigest()[:16]
@@ -263,10 +278,18 @@ def charuco_xml(cfg: SceneConfig) -> tuple[str, str]:
     w, h = spec.size
     asset = (f'<texture name="tex_charuco" type="2d" file="{path}"/>'
              f'<material name="mat_charuco" texture="tex_charuco" texrepeat="1 1" specular="0" shininess="0"/>')
-    body = (f'<body name="{CHARUCO_BODY}" mocap="true" pos="0 0 -2">'
-            f'<geom name="charuco_plate" type="box" size="{w / 2:.6g} {h / 2:.6g} {CHARUCO_THICKNESS / 2}" '
-            f'material="mat_charuco" contype="0" conaffinity="0" group="2"/></body>')
-    return asset, body
+    T = np.eye(4)
+    T[:3, :3] = rotations.quat_to_matrix(rotations.euler_quat("xyz", np.radians(c.rpy)))
+    T[:3, 3] = c.position
+    plate = np.linalg.inv(plate_from_board(w, h))
+    geom = (f'<geom name="{CHARUCO_GEOM}" type="box" size="{w / 2:.6g} {h / 2:.6g} {CHARUCO_THICKNESS / 2}" '
+            f'material="mat_charuco" contype="0" conaffinity="0" group="2" mass="0"')
+    if c.mount == "gripper":
+        hand_from_tcp = np.eye(4)
+        hand_from_tcp[2, 3] = robot.TCP_OFFSET
+        return asset, "", f"{geom} {_pose_attrs(hand_from_tcp @ T @ plate)}/>"
+    body = f'<body name="{CHARUCO_BODY}" mocap="true" {_pose_attrs(T @ plate)}>{geom}/></body>'
+    return asset, body, ""
 
 
 def build_mjcf(cfg: SceneConfig, distractor_names: list[str] | None = None) -> str:
@@ -281,7 +304,7 @@ def build_mjcf(cfg: SceneConfig, distractor_names: list[str] | None = None) -> s
     t = cfg.table
     table_tex = noise_texture(t.color, 7, size=512, contrast=0.35, kind=t.texture)
     shelf_tex = noise_texture(cfg.shelf.color, 11, size=256, contrast=0.3, kind=cfg.shelf.texture)
-    board_asset, board_body = charuco_xml(cfg)
+    board_asset, board_body, board_in_hand = charuco_xml(cfg)
     assets.append(board_asset)
     bodies.append(board_body)
     wrist = next((c for c in cfg.cameras.values() if c.mount == "hand"), None)
@@ -336,7 +359,7 @@ def build_mjcf(cfg: SceneConfig, distractor_names: list[str] | None = None) -> s
     {cams}
     {robot.panda_body(wrist.name if wrist else None,
                       wrist.position if wrist else (0.06, 0, 0.02),
-                      wrist.fovy if wrist else 75.0)}
+                      wrist.fovy if wrist else 75.0, hand_extra=board_in_hand)}
     {"".join(bodies)}
   </worldbody>
   <equality>{robot.panda_equality()}</equality>

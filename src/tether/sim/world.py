@@ -348,7 +348,7 @@ class SimWorld:
 
     def render(self, cameras: list[str] | None = None) -> dict[str, NDArray[np.uint8]]:
         out = {}
-        for cam in cameras or self.camera_names:
+        for cam in self.camera_names if cameras is None else cameras:
             r = self._renderer(cam)
             r.update_scene(self.data, camera=cam)
             out[cam] = r.render().copy()
