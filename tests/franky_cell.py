@@ -6,7 +6,8 @@ holds the arm where it is, and reports robot mode ``Reflex`` with the ``cartesia
 until the client asks for automatic error recovery. Everything else is franky-sim unchanged. Run it
 only inside a private network namespace: its UDP sockets bind 0.0.0.0.
 
-    python tests/franky_cell.py            # prints "ready <host>" when it accepts connections
+    python tests/franky_cell.py [Q0 as 7 comma-separated rad]   # prints "ready <host>" when it
+                                                                 # accepts connections
 """
 
 from __future__ import annotations
@@ -92,8 +93,9 @@ def main() -> None:
 
     signal.signal(signal.SIGUSR1, trip)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    q0 = [float(v) for v in sys.argv[1].split(",")] if len(sys.argv) > 1 else None
     with MujocoSimulator(enable_visualization=False) as sim:
-        robot = sim.add_robot()
+        robot = sim.add_robot() if q0 is None else sim.add_robot(initial_q=q0, initial_hand_width=0.08)
         with FaultySimulationServer(sim) as server:
             print(f"ready {robot.hostname}", flush=True)
             server.run_forever()

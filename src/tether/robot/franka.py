@@ -43,7 +43,8 @@ FloatArray = NDArray[np.float64]
 IMPEDANCE_STIFFNESS = (2000.0, 150.0)  # N/m and Nm/rad of the Cartesian impedance
 SETTLE_TIME = 0.5  # s (robot clock) the last target is held before the controller stops
 POSTURE_STIFFNESS = 10.0  # Nm/rad of the nullspace pull towards the home joints
-CLOCK_STALL_S = 2.0  # s of wall time without robot-clock progress that count as a lost connection
+GRIPPER_WAIT_S = 5.0  # s the gripper may take to finish a command before the next one is sent
+CLOCK_STALL_S = 5.0  # s of wall time without robot-clock progress that count as a lost connection
 
 
 def pose_matrix(position: ArrayLike, quat_wxyz: ArrayLike) -> FloatArray:
@@ -121,11 +122,13 @@ class FrankaWorld:
         self._robot.set_collision_behavior(list(rc.collision_torque), list(rc.collision_force))
         self._gripper = franky.Gripper(rc.ip) if rc.gripper is not None else None
         self._gripper_closed = False
+        self._gripper_pending: Any = None  # the future of the last asynchronous gripper command
         self._guard = JointGuard(rc.joint_limits, rc.joint_margin)
         self._rig = rig
         self._calibrations = dict(calibrations or {})
         self._frames = itertools.count()
         self.last_tracking: Tracking | None = None
+        self.controller_sessions = 0  # impedance controllers started (one per plan or stream)
 
     # --- World properties --------------------------------------------------------------------
 
@@ -163,15 +166,21 @@ class FrankaWorld:
         return np.asarray(self._robot.current_joint_positions, dtype=np.float64).reshape(7)
 
     def robot_state(self) -> RobotState:
-        T = self.tcp_matrix()
+        return self._robot_state()[0]
+
+    def _robot_state(self) -> tuple[RobotState, float]:
+        """Proprioception and the robot-clock time, from one state read."""
+        s = self._robot.state
+        T = np.asarray(s.O_T_EE.matrix, dtype=np.float64)
         width = float(self._gripper.width) if self._gripper is not None else 0.0
-        return RobotState(
+        st = RobotState(
             tcp_position=T[:3, 3].copy(),
             tcp_quat=matrix_to_quat(T[:3, :3]),
             gripper_width=width,
             gripper_closed=self._gripper_closed,
-            joint_positions=self.joint_positions(),
+            joint_positions=np.asarray(s.q, dtype=np.float64).reshape(7),
         )
+        return st, float(s.time.to_sec())
 
     def calibrations(self) -> dict[str, CameraCalibration]:
         return dict(self._calibrations)
@@ -198,11 +207,12 @@ class FrankaWorld:
         if names:
             images = dict(self._rig.capture(names).images)
         calib = {c: self._calibrations[c] for c in names if c in self._calibrations}
+        robot, now = self._robot_state()
         return Observation(
             images=images,
             calibrations=calib,
-            robot=self.robot_state(),
-            timestamp=self.clock(),
+            robot=robot,
+            timestamp=now,
             frame_id=f"franka-{next(self._frames)}",
         )
 
@@ -241,7 +251,10 @@ class FrankaWorld:
                 "recovers) once the cause is cleared"
             )
         T = self.tcp_matrix()
-        a, why = check_plan(actions, self.workspace, self.control_hz, self.cell.limits, T[:3, 3])
+        try:
+            a, why = check_plan(actions, self.workspace, self.control_hz, self.cell.limits, T[:3, 3])
+        except WorldError as exc:  # shape, NaN, workspace
+            raise WorldError(f"plan refused before any motion: {exc}") from exc
         if why is None:
             q = self.predicted_joints(a)
             for i, qi in enumerate(q):
@@ -257,13 +270,21 @@ class FrankaWorld:
     def _affine(self, action: FloatArray) -> Any:
         return self._franky.Affine(pose_matrix(action[:3], action[3:7]))
 
+    def _gripper_idle(self, timeout: float = GRIPPER_WAIT_S) -> None:
+        """Wait for the last asynchronous gripper command to finish: the gripper takes one
+        command at a time (a second one sent while the first runs can leave both unanswered)."""
+        pending, self._gripper_pending = self._gripper_pending, None
+        if pending is not None and not pending.wait(timeout):
+            self._log(f"the gripper did not finish its last command within {timeout:.0f} s")
+
     def _command_gripper(self, close: bool) -> None:
         if self._gripper is None or close == self._gripper_closed:
             return
         g = self.cell.robot.gripper
         assert g is not None
+        self._gripper_idle()
         if close:
-            self._gripper.grasp_async(
+            self._gripper_pending = self._gripper.grasp_async(
                 g.grasp_width,
                 g.speed,
                 g.grasp_force,
@@ -271,7 +292,7 @@ class FrankaWorld:
                 epsilon_outer=g.epsilon_outer,
             )
         else:
-            self._gripper.move_async(g.open_width, g.speed)
+            self._gripper_pending = self._gripper.move_async(g.open_width, g.speed)
         self._gripper_closed = close
 
     def _halt(self) -> None:
@@ -381,10 +402,10 @@ class FrankaWorld:
         if self._robot.has_errors:
             self.recover()
         self._command_gripper(False)
-        if self._gripper is not None:
-            g = self.cell.robot.gripper
-            assert g is not None
-            self._gripper.move(g.open_width, g.speed)
+        self._gripper_idle()  # open before the arm moves, so nothing held is carried home
+        g = self.cell.robot.gripper
+        if self._gripper is not None and g is not None and float(self._gripper.width) < g.open_width - 0.005:
+            self._gripper.move(g.open_width, g.speed)  # however it was left (another program, Desk)
         try:
             self._robot.move(f.JointMotion(list(self.cell.robot.home)))
         except (f.ControlException, f.CommandException, RuntimeError) as exc:
@@ -397,16 +418,20 @@ class FrankaWorld:
     def settle(self, speed: float = 2e-3, timeout: float = 2.0) -> bool:
         """Wait (robot clock) until every joint moves slower than ``speed`` rad/s for 50 ms."""
         end = self.clock() + timeout
-        wall_end = time.monotonic() + timeout * 4 + CLOCK_STALL_S
         still_since = None
-        while (now := self.clock()) < end and time.monotonic() < wall_end:
+        last, since = self.clock(), time.monotonic()
+        while (now := self.clock()) < end:
+            if now != last:
+                last, since = now, time.monotonic()
+            elif time.monotonic() - since > CLOCK_STALL_S:
+                return False
             if float(np.abs(self._robot.current_joint_velocities).max()) < speed:
                 still_since = now if still_since is None else still_since
                 if now - still_since >= 0.05:
                     return True
             else:
                 still_since = None
-            time.sleep(0.002)
+            time.sleep(0.01)
         return False
 
     def close(self) -> None:
@@ -496,6 +521,7 @@ class _Controller:
             self.robot.move(self.motion, asynchronous=True)
         except w._faults() as exc:
             return w._fault(exc)
+        w.controller_sessions += 1
         self.t0 = w.clock()
         return None
 
@@ -520,12 +546,16 @@ class _Controller:
         """Poll the motion until the robot clock reaches ``deadline``; a robot clock that stops
         (no state from the arm) is a network fault, not a reason to wait forever."""
         w = self.world
-        wall_end = time.monotonic() + max(deadline - w.clock(), 0.0) * 4 + CLOCK_STALL_S
-        while w.clock() < deadline:
-            self.robot.poll_motion()
-            if time.monotonic() > wall_end:
-                raise self.f.NetworkException("the robot's clock stopped (no state from the arm)")
-            time.sleep(0.001)
+        last, since = w.clock(), time.monotonic()
+        # the robot's clock runs at most as fast as the wall's: sleeping what is left of it never
+        # oversleeps, and reads the arm's state (not free: ~0.1 ms, more on a busy host) rarely
+        while (left := deadline - (now := w.clock())) > 0:
+            if now != last:
+                last, since = now, time.monotonic()
+            elif time.monotonic() - since > CLOCK_STALL_S:
+                raise self.f.NetworkException(
+                    f"the robot's clock stood still for {CLOCK_STALL_S:.0f} s (no state from the arm)")
+            time.sleep(max(left, 0.001))
         self.robot.poll_motion()
         if self.robot.has_errors:
             raise self.f.ControlException("the arm reports errors")
