@@ -1,10 +1,17 @@
-"""franky-sim (MuJoCo) with one addition the tests need: SIGUSR1 makes the simulated arm report a
-Cartesian reflex, as a real Franka does when a collision threshold trips.
+"""franky-sim (MuJoCo) with two additions the tests need.
 
-On the signal the server aborts the running motion with the libfranka status ``ReflexAborted``,
-holds the arm where it is, and reports robot mode ``Reflex`` with the ``cartesian_reflex`` error
-until the client asks for automatic error recovery. Everything else is franky-sim unchanged. Run it
-only inside a private network namespace: its UDP sockets bind 0.0.0.0.
+* SIGUSR1 makes the simulated arm report a Cartesian reflex, as a real Franka does when a
+  collision threshold trips: the server aborts the running motion with the libfranka status
+  ``ReflexAborted``, holds the arm where it is, and reports robot mode ``Reflex`` with the
+  ``cartesian_reflex`` error until the client asks for automatic error recovery.
+* Lock-step control: while a motion runs, each simulated millisecond waits (up to 50 ms) for the
+  client's command answering the state just sent. A real cell's real-time kernel makes the command
+  arrive within the millisecond (or the arm stops with a communication reflex); on a loaded test
+  host a starved client would otherwise leave a stale torque acting for many milliseconds and the
+  arm would drift, a failure of the host rather than of the code under test.
+
+Everything else is franky-sim unchanged. Run it only inside a private network namespace: its UDP
+sockets bind 0.0.0.0.
 
     python tests/franky_cell.py [Q0 as 7 comma-separated rad]   # prints "ready <host>" when it
                                                                  # accepts connections
@@ -14,6 +21,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import time
 
 from franky_sim import FrankaRobotServer, SimulationServer
 from franky_sim.franka_robot_protocol import (
@@ -27,12 +35,22 @@ from franky_sim.franka_robot_protocol import (
 from franky_sim.franka_server import BaseCommand
 from franky_sim.mujoco_simulator import MujocoSimulator
 
+LOCKSTEP_WAIT_S = 0.05  # s a simulated millisecond waits for the client's command
 CARTESIAN_REFLEX = 7  # index of cartesian_reflex in libfranka's error array
 N_ERRORS = 41
 
 
 class FaultyRobotServer(FrankaRobotServer):
-    """A franky-sim robot server that can be told to trip a reflex."""
+    """A franky-sim robot server that can be told to trip a reflex, and runs in lock-step."""
+
+    def _process_udp_commands(self) -> None:
+        super()._process_udp_commands()
+        if not self.current_motion_id:
+            return
+        deadline = time.monotonic() + LOCKSTEP_WAIT_S
+        while not self._FrankaRobotServer__has_new_command and time.monotonic() < deadline:
+            time.sleep(0.0001)
+            super()._process_udp_commands()
 
     def __init__(self, *args, **kwargs) -> None:
         self.pending_fault = False

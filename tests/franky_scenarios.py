@@ -31,7 +31,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ALL = ("check_cli", "home", "refuse_workspace", "refuse_speed", "refuse_joint", "warped", "teleop",
-       "stream_refusal", "fault")
+       "stream_refusal", "fault")  # and "plans": every plan in WORKDIR/plans.npz (benchmarks/robot_kit.py)
 START_OFFSET = (0.15, 0.1, -0.1, 0.1, 0.1, -0.1, 0.1)  # rad: franky-sim starts this far from home
 
 
@@ -46,12 +46,22 @@ def loopback_only() -> None:
     s.close()
 
 
+def _die_with_parent() -> None:
+    """In the child: get SIGTERM when this driver dies (a timeout kills it with SIGKILL, which
+    would otherwise leave franky-sim running)."""
+    import ctypes
+
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
 def start_sim(q0: list[float]) -> subprocess.Popen[str]:
     sim = subprocess.Popen(
         [sys.executable, str(HERE / "franky_cell.py"), ",".join(f"{v:.6f}" for v in q0)],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
+        preexec_fn=_die_with_parent,
     )
     deadline = time.monotonic() + 60
     assert sim.stdout is not None
@@ -255,6 +265,21 @@ def main(workdir: Path, out: Path, wanted: tuple[str, ...]) -> None:
             return res
 
         run("fault", fault)
+
+        def plans() -> dict[str, Any]:
+            out = {}
+            with np.load(workdir / "plans.npz") as z:
+                for name in z.files:
+                    world.go_home()
+                    o = world.execute(z[name])
+                    track = world.last_tracking.summary() if o.steps and world.last_tracking else None
+                    out[name] = {"aborted": o.aborted, "reason": o.reason, "steps": o.steps,
+                                 "seconds": o.seconds, "tracking": track}
+                    print(f"  {name}: {'aborted' if o.aborted else 'ok'} {o.steps} steps", file=sys.stderr,
+                          flush=True)
+            return {"plans": out}
+
+        run("plans", plans)
     finally:
         if world is not None:
             world.close()
