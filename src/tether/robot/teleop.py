@@ -3,9 +3,10 @@ same 15 Hz action space (TCP pose + gripper) as every plan, recorded into a LeRo
 
 Each input device turns what it reads into a :class:`Command` (a TCP twist in the robot base frame,
 a gripper toggle, and episode keys); :class:`TeleopSession` integrates the twist into TCP targets
-at the world's rate, keeps them in the workspace, steps the world and records the episode. At the
-end of an episode the operator marks it a success or a failure, or discards it; only kept episodes
-are appended (atomically) to the dataset.
+at the world's rate, keeps them in the workspace and sends them through the world's stream: a
+Franka cell's is one controller session fed a target per tick (``FrankaWorld.stream``), any
+other world's one ``execute`` per tick (the simulator). At the end of an episode the operator
+marks it a success or a failure, or discards it; only kept episodes are appended (atomically).
 """
 
 from __future__ import annotations
