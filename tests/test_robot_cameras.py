@@ -147,3 +147,27 @@ def test_opencv_file_source_reads_rgb_frames_and_loops(tmp_path):
     bad = CameraConfig("c", "opencv", W * 2, H, source=str(tmp_path / "v.mp4"))
     with pytest.raises(CameraError, match="the cell file says"):
         OpenCVCamera(bad).read()
+
+
+def test_rig_undistorts_frames_of_a_camera_with_lens_distortion(tmp_path):
+    frames = np.zeros((2, H, W, 3), np.uint8)
+    frames[:, ::8] = 255  # horizontal lines: a lens bends them
+    iio.imwrite(tmp_path / "v.mp4", frames, fps=10, codec="libx264", macro_block_size=1)
+    K = np.array([[40.0, 0, 31.5], [0, 40.0, 23.5], [0, 0, 1]])
+
+    def rig(dist):
+        cam = OpenCVCamera(CameraConfig("c", "opencv", W, H, 10, source=str(tmp_path / "v.mp4"),
+                                        intrinsics="calibration"))
+        r = CameraRig([cam])
+        if dist is not None:
+            r.undistort("c", K, np.asarray(dist, float))
+        return r
+
+    plain, flat, bent = rig(None), rig([0.0] * 5), rig([-0.3, 0.1, 0, 0, 0])
+    try:
+        a, b, c = (r.capture().images["c"].astype(int) for r in (plain, flat, bent))
+        assert np.abs(a - b).mean() < 2.0  # no distortion: the same picture
+        assert np.abs(a - c).mean() > 5.0 and a.shape == c.shape  # remapped to the pinhole
+    finally:
+        for r in (plain, flat, bent):
+            r.close()

@@ -321,9 +321,10 @@ def picture(result: CameraResult, columns: int = 4, tile_width: int = 320) -> ND
             label = f"{v.camera} {i + 1}: {next(rms):.2f} px, {len(v.detection)} corners"
         else:
             label = f"{v.camera} {i + 1}: board not found"
-        img = draw_detection(v.image, v.detection, proj, label)
+        img = draw_detection(v.image, v.detection, proj)
         h = int(round(img.shape[0] * tile_width / img.shape[1]))
-        tiles.append(cv2.resize(img, (tile_width, h), interpolation=cv2.INTER_AREA))
+        tiles.append(draw_detection(cv2.resize(img, (tile_width, h), interpolation=cv2.INTER_AREA), None,
+                                    label=label))  # the label at a size one can read
     while len(tiles) % columns:
         tiles.append(np.zeros_like(tiles[0]))
     grid = np.vstack([np.hstack(tiles[r:r + columns]) for r in range(0, len(tiles), columns)])

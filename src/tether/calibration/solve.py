@@ -112,13 +112,6 @@ def extrinsics_from_known_boards(
     if len(detections) != len(world_from_board) or not detections:
         raise CalibrationError("extrinsics need one known board pose per detection")
     d = np.zeros(5) if dist is None else dist
-    pts = np.vstack(
-        [
-            _to_world(np.asarray(T, float), det.object_points)
-            for det, T in zip(detections, world_from_board, strict=True)
-        ]
-    )
-    pix = np.vstack([det.pixels for det in detections])
     # each placement's own PnP is a starting point; refine over all corners, keep the best fit
     best: ExtrinsicsResult | None = None
     for det, T in zip(detections, world_from_board, strict=True):
@@ -132,7 +125,7 @@ def extrinsics_from_known_boards(
         )
         if best is None or res.rms < best.rms:
             best = res
-    assert best is not None and len(pts) == len(pix)
+    assert best is not None
     return best
 
 
