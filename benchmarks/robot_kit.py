@@ -175,7 +175,8 @@ def franka_trials(n_plans: int, seed: int, log: Path) -> dict[str, Any]:
     driver = str(ROOT / "tests" / "franky_scenarios.py")
     scenarios = ["home", "refuse_workspace", "plans", "fault"]
     p = subprocess.run(["unshare", "-rn", sys.executable, driver, str(work), str(out), *scenarios],
-                       capture_output=True, text=True, timeout=1800,
+                       capture_output=True, text=True, timeout=1800, stdin=subprocess.DEVNULL,
+                       start_new_session=True,  # no terminal job control (it stopped a run once)
                        env={**os.environ, "PYTHONPATH": str(ROOT / "src")})
     if not out.is_file():
         raise SystemExit(f"franky-sim scenarios failed (rc {p.returncode}): {p.stderr[-3000:]}")

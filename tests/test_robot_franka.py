@@ -92,7 +92,8 @@ def run_scenarios(work: Path, *names: str, timeout: float = 240) -> dict:
     env = {**os.environ,
            "PYTHONPATH": os.pathsep.join([str(HERE.parent / "src"), os.environ.get("PYTHONPATH", "")])}
     p = subprocess.run(["unshare", "-rn", sys.executable, str(HERE / "franky_scenarios.py"), str(work),
-                        str(out), *names], capture_output=True, text=True, timeout=timeout, env=env)
+                        str(out), *names], capture_output=True, text=True, timeout=timeout, env=env,
+                       stdin=subprocess.DEVNULL, start_new_session=True)
     why = f"scenario driver failed (rc {p.returncode}):\n{p.stdout[-2000:]}\n{p.stderr[-4000:]}"
     assert out.is_file(), why
     r = json.loads(out.read_text())

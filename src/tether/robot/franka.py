@@ -516,6 +516,10 @@ class _Controller:
                 posture_task=f.PostureTask(np.asarray(w.cell.robot.home, float), POSTURE_STIFFNESS),
                 lower_joint_limits=limits[:, 0] + m,
                 upper_joint_limits=limits[:, 1] - m,
+                # push back only between the plan check's margin and the guard's half margin: a
+                # plan allowed near a limit is not fought by the controller (the default 0.1 rad
+                # zone reached past the margin, and a warped plan diverged there on franky-sim)
+                joint_limit_activation_distance=m,
             )
             self.motion.set_reference(f.CartesianReference(target=f.Affine(w.tcp_matrix())))
             self.robot.move(self.motion, asynchronous=True)

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from tether.calibration.board import CharucoSpec
 from tether.errors import SimError
 from tether.geometry import invert_pose
-from tether.rotations import euler_quat, matrix_to_quat, quat_to_matrix
+from tether.rotations import axis_angle_quat, euler_quat, matrix_to_quat, quat_multiply, quat_to_matrix
 from tether.sim.config import CharucoConfig
 from tether.sim.scene import CHARUCO_BODY, plate_from_board
 from tether.sim.world import SimWorld
@@ -64,14 +64,18 @@ def place_board(world: SimWorld, world_from_board: FloatArray) -> None:
     mujoco.mj_forward(world.model, world.data)
 
 
-def facing(world_from_camera: FloatArray, spec: CharucoSpec, distance: float, tilt_deg: float,
-           rng: np.random.Generator, offset: float = 0.08) -> FloatArray:
+def facing(world_from_camera: FloatArray, spec: CharucoSpec, distance: float, tilt_deg: tuple[float, float],
+           rng: np.random.Generator, offset: float = 0.08, turn_deg: float = 20.0) -> FloatArray:
     """A board pose ``distance`` in front of a camera, facing it, its centre up to ``offset`` off
-    the optical axis, tilted up to ``tilt_deg`` about its x and y (half that about z)."""
+    the optical axis, tilted by an angle in ``tilt_deg`` about a random axis in its plane and
+    turned up to ``turn_deg`` about its normal. Strong tilts are what pins the focal length down
+    (OpenCV's calibration guides ask for up to ~45 degrees); a board square to the camera does not."""
     c = np.asarray(world_from_camera, float)
     centre = c[:3, 3] + c[:3, 2] * distance + c[:3, :2] @ rng.uniform(-offset, offset, 2)
-    tilt = np.radians(rng.uniform(-tilt_deg, tilt_deg, 3) * [1, 1, 0.5])
-    R = c[:3, :3] @ quat_to_matrix(euler_quat("xyz", tilt))  # board z along the view ray, then tilted
+    phi = rng.uniform(0, 2 * np.pi)
+    tilt = axis_angle_quat([np.cos(phi), np.sin(phi), 0.0], np.radians(rng.uniform(*tilt_deg)))
+    turn = euler_quat("xyz", [0.0, 0.0, np.radians(rng.uniform(-turn_deg, turn_deg))])
+    R = c[:3, :3] @ quat_to_matrix(quat_multiply(tilt, turn))  # board z along the view ray, then tilted
     w, h = spec.size
     T = np.eye(4)
     T[:3, :3] = R
@@ -82,8 +86,8 @@ def facing(world_from_camera: FloatArray, spec: CharucoSpec, distance: float, ti
 class SimBoard:
     """The simulator moving the board where each calibration view needs it."""
 
-    def __init__(self, world: SimWorld, *, seed: int = 0, distance: tuple[float, float] = (0.55, 0.85),
-                 tilt_deg: float = 35.0) -> None:
+    def __init__(self, world: SimWorld, *, seed: int = 0, distance: tuple[float, float] = (0.5, 0.9),
+                 tilt_deg: tuple[float, float] = (20.0, 45.0)) -> None:
         self.world = world
         self.rng = np.random.default_rng(seed)
         self.distance = distance
