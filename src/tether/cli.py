@@ -12,6 +12,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from tether import cli_robot as robot_cli
 from tether.errors import TetherError
 from tether.play.config import defaults as play_defaults
 
@@ -23,6 +24,9 @@ app.add_typer(demos_app, name="demos")
 play_app = typer.Typer(help="Autonomous functional play.", invoke_without_command=True)
 app.add_typer(play_app, name="play")
 app.add_typer(__import__("tether.learn.cli", fromlist=["app"]).app, name="learn")
+app.add_typer(robot_cli.robot_app, name="robot")
+app.add_typer(robot_cli.calibrate_app, name="calibrate")
+demos_app.command("teleop")(robot_cli.demos_teleop)
 console = Console(stderr=True)
 
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="Scene config (TOML).")]
