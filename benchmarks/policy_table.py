@@ -2,7 +2,7 @@
 
     python benchmarks/policy_table.py --out runs/bench [--trials 20] [--backends oracle,sift]
         [--num-demos 10,5,1] [--columns all|play|variants|challenge|TASK[:VARIANT],...] [--demos DIR]
-        [--resume]
+        [--resume] [--workers N [--address auto|ray://HOST:10001]]
 
 Rows: tether with 10, 5 and 1 demos per correspondence backend, replay, pose-oracle. Columns: the
 six play tasks, pineapple-table-bowl with the apple, strawberry, basket and cup variants, and
@@ -11,7 +11,9 @@ open-cabinet, hang-tape, insert-pod; their demos go to ``DEMOS/challenge/<task>`
 world). Demos (10 per task, scripted expert) are recorded into ``--demos`` when missing. Success
 comes from the simulator's predicates only. Prints a markdown table and writes JSON with every
 trial, a 95 % (Wilson) interval per cell, plus decision latency split into matching,
-triangulation and warping. ``--resume`` keeps the cells already in the JSON.
+triangulation and warping. ``--resume`` keeps the cells already in the JSON. With ``--workers N``
+the trials of each cell (and the missing demos) are spread over N Ray workers with the same seeds:
+the table is the sequential one; only the decision times differ.
 """
 
 from __future__ import annotations
@@ -24,9 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from tether.sim.challenge import CHALLENGE_TASK_NAMES, is_challenge
-from tether.sim.demos import ensure_demos
+from tether.sim.demos import ensure_demos, ensure_demos_of
 from tether.sim.evaluation import evaluate_policy, latency_split
 from tether.sim.tasks import TASK_NAMES, get_task
+from tether.sim.workers import SimWorkers, sim_workers
 
 VARIANT_COLUMNS = [("pineapple-table-bowl", v) for v in ("apple", "strawberry", "basket", "cup")]
 CHALLENGE_COLUMNS: list[tuple[str, str | None]] = [(t, None) for t in CHALLENGE_TASK_NAMES]
@@ -70,9 +73,14 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return float(max(c - h, 0.0)), float(min(c + h, 1.0))
 
 
-def record_missing(root: Path, tasks: list[str], num: int) -> None:
-    for task in tasks:
-        if ensure_demos(task, num, 0, demos_for(root, task)) is not None:
+def record_missing(root: Path, tasks: list[str], num: int, workers: SimWorkers | None = None) -> None:
+    for task in tasks:  # one dataset per world (demos_for), so one task at a time
+        where = demos_for(root, task)
+        if workers is not None:
+            res = ensure_demos_of([(task, 0)], num, where, workers=workers)[0]
+        else:
+            res = ensure_demos(task, num, 0, where)
+        if res is not None:
             print(f"recorded demos of {task}", flush=True)
 
 
@@ -89,7 +97,19 @@ def main() -> None:
     ap.add_argument("--cross-view", default=None,
                     help="matcher for the cross-view safety check of tether/replay rows (default off)")
     ap.add_argument("--resume", action="store_true", help="keep the cells already in the JSON")
+    ap.add_argument("--workers", type=int, default=1, help="Ray workers (1: in this process, no Ray)")
+    ap.add_argument("--address", default=None, help="Ray cluster: auto or ray://HOST:10001")
     args = ap.parse_args()
+    pool = sim_workers(args.workers, args.address)
+    try:
+        run(args, pool)
+    finally:
+        if pool is not None:
+            pool.close()
+
+
+def run(args: argparse.Namespace, pool: SimWorkers | None) -> None:
+    t_start = time.perf_counter()  # this run's wall time (cells kept by --resume cost none)
     demos = args.demos or args.out / "demos"
     cols = columns(args.columns)
     ready: set[str] = set()  # demos are recorded (when missing) just before a task's first cell
@@ -116,12 +136,12 @@ def main() -> None:
                 cell[(policy, backend, k, task, variant)] = entry["success_rate"]
                 continue
             if task not in ready:
-                record_missing(demos, [task], 10)
+                record_missing(demos, [task], 10, pool)
                 ready.add(task)
             t0 = time.perf_counter()
             res = evaluate_policy(task, demos_for(demos, task), trials=args.trials, seed=args.seed,
                                   policy=policy, correspondence=backend if backend != "none" else "oracle",
-                                  num_demos=k, variant=variant, cross_view=args.cross_view)
+                                  num_demos=k, variant=variant, cross_view=args.cross_view, workers=pool)
             entry = {**res.summary(), "cross_view": args.cross_view, "latency": latency_split(res),
                      "ci95": wilson(res.successes, res.trials), "seed": args.seed,
                      "wall_s": time.perf_counter() - t0,
@@ -134,7 +154,8 @@ def main() -> None:
             cell[(policy, backend, k, task, variant)] = res.success_rate
             print(f"{policy:11s} {backend:7s} k={k:2d} {task}{':' + variant if variant else '':12s} "
                   f"{res.successes}/{res.trials}  decision {res.mean_decision_s:.2f}s", flush=True)
-            path.write_text(json.dumps({"rows": results}, indent=2, default=float))
+            path.write_text(json.dumps({"rows": results, "workers": args.workers,
+                                        "wall_s": time.perf_counter() - t_start}, indent=2, default=float))
     header = [f"{t}{' (' + v + ')' if v else ''}" for t, v in cols]
     print("\n| policy | correspondence | demos | " + " | ".join(header) + " |")
     print("|---" * (3 + len(cols)) + "|")

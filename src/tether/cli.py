@@ -12,6 +12,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from tether import cli_robot as robot_cli
 from tether.errors import TetherError
 from tether.play.config import defaults as play_defaults
 
@@ -22,6 +23,10 @@ app.add_typer(sim_app, name="sim")
 app.add_typer(demos_app, name="demos")
 play_app = typer.Typer(help="Autonomous functional play.", invoke_without_command=True)
 app.add_typer(play_app, name="play")
+app.add_typer(__import__("tether.learn.cli", fromlist=["app"]).app, name="learn")
+app.add_typer(robot_cli.robot_app, name="robot")
+app.add_typer(robot_cli.calibrate_app, name="calibrate")
+demos_app.command("teleop")(robot_cli.demos_teleop)
 console = Console(stderr=True)
 
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="Scene config (TOML).")]
@@ -49,6 +54,10 @@ def _fail(exc: Exception) -> None:
 
 
 DistractorOpt = Annotated[int | None, typer.Option("--distractors", help="Extra objects on the table.")]
+WorkersOpt = Annotated[int, typer.Option("--workers", min=1, help="Worlds at once, on Ray workers (1: in "
+                                         "this process, no Ray).")]
+AddressOpt = Annotated[str | None, typer.Option("--address", help="Ray cluster to run the workers on: "
+                                                "'auto' or ray://HOST:10001 (default: a local Ray).")]
 
 
 def _load(config: Path | None, distractors: int | None = None):
@@ -102,20 +111,28 @@ def demos_record(
     variant: VariantOpt = None,
     keep_failures: Annotated[bool, typer.Option("--keep-failures")] = False,
     distractors: DistractorOpt = None,
+    workers: WorkersOpt = 1,
+    address: AddressOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
 ) -> None:
     """Record scripted demonstrations of TASK into a LeRobot v3 dataset."""
     try:
         from tether.sim.demos import record_demos
+        from tether.sim.workers import sim_workers
 
-        with _bar(True) as bar:
-            tid = bar.add_task(task, total=num, status="")
+        pool = sim_workers(workers, address)
+        try:
+            with _bar(True) as bar:
+                tid = bar.add_task(task, total=num, status="")
 
-            def on_attempt(attempts: int, successes: int, ok: bool) -> None:
-                bar.update(tid, completed=successes, status=f"{attempts} attempts")
+                def on_attempt(attempts: int, successes: int, ok: bool) -> None:
+                    bar.update(tid, completed=successes, status=f"{attempts} attempts")
 
-            res = record_demos(task, num, seed, out, config=_load(config, distractors), variant=variant,
-                               keep_failures=keep_failures, progress=on_attempt)
+                res = record_demos(task, num, seed, out, config=_load(config, distractors), variant=variant,
+                                   keep_failures=keep_failures, progress=on_attempt, workers=pool)
+        finally:
+            if pool is not None:
+                pool.close()
         _say(f"{res.successes}/{res.attempts} attempts succeeded; dataset {out}")
         if as_json:
             print(json.dumps(res.to_dict()))
@@ -189,23 +206,32 @@ def eval_cmd(
     config: ConfigOpt = None,
     cross_view: Annotated[str | None, typer.Option("--cross-view", help="Matcher for the cross-view "
                                                    "safety check (off by default).")] = None,
+    workers: WorkersOpt = 1,
+    address: AddressOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
 ) -> None:
     """Evaluate a policy over seeded trials; success from the simulator's predicates."""
     try:
         from tether.sim.evaluation import evaluate_policy
+        from tether.sim.workers import sim_workers
 
-        with _bar(True) as bar:
-            tid = bar.add_task(f"{policy} {task}", total=trials, status="")
-            wins = [0]
+        pool = sim_workers(workers, address)
+        try:
+            with _bar(True) as bar:
+                tid = bar.add_task(f"{policy} {task}", total=trials, status="")
+                wins = [0]
 
-            def on_trial(r) -> None:
-                wins[0] += int(r.success)
-                bar.update(tid, advance=1, status=f"{wins[0]} successes")
+                def on_trial(r) -> None:
+                    wins[0] += int(r.success)
+                    bar.update(tid, advance=1, status=f"{wins[0]} successes")
 
-            res = evaluate_policy(task, demos, trials=trials, seed=seed, policy=policy,
-                                  correspondence=correspondence, num_demos=num_demos, variant=variant,
-                                  config=_load(config), progress=on_trial, cross_view=cross_view)
+                res = evaluate_policy(task, demos, trials=trials, seed=seed, policy=policy,
+                                      correspondence=correspondence, num_demos=num_demos, variant=variant,
+                                      config=_load(config), progress=on_trial, cross_view=cross_view,
+                                      workers=pool)
+        finally:
+            if pool is not None:
+                pool.close()
         s = res.summary()
         _say(f"{s['successes']}/{s['trials']} successes ({s['success_rate']:.0%}), "
                       f"{s['infeasible']} infeasible, {s['mean_decision_s']:.2f} s per decision")
@@ -243,6 +269,21 @@ def run_cmd(
 
 
 _PLAY = play_defaults()
+VLM_BACKENDS = ("gemini", "openai")
+
+
+def _options(items: list[str] | None) -> dict[str, object]:
+    """``KEY=VALUE`` pairs; a VALUE that parses as JSON (numbers, true, null) is taken as that."""
+    out: dict[str, object] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise TetherError(f"option {item!r}: expected KEY=VALUE")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
 
 
 @play_app.callback()
@@ -269,10 +310,33 @@ def play_cmd(
         "--grow/--no-grow", help="Let play successes join the demo library.")] = _PLAY.add_successes,
     allow_changed: Annotated[bool, typer.Option(
         "--allow-changed", help="Resume even though settings differ from the run's saved ones.")] = False,
+    planner_option: Annotated[list[str] | None, typer.Option(
+        "--planner-option", help="KEY=VALUE for the planner, e.g. model=..., base_url=... (repeatable).")]
+    = None,
+    evaluator_option: Annotated[list[str] | None, typer.Option(
+        "--evaluator-option", help="KEY=VALUE for the judge (repeatable).")] = None,
+    vlm_timeout: Annotated[float | None, typer.Option(
+        "--vlm-timeout", help="VLM planner/judge: seconds one request may take.")] = None,
+    vlm_budget: Annotated[float | None, typer.Option(
+        "--vlm-budget", help="VLM planner/judge: seconds one plan or verdict may take, retries included.")]
+    = None,
+    vlm_attempts: Annotated[int | None, typer.Option(
+        "--vlm-attempts", help="VLM planner/judge: requests per call at most.")] = None,
+    vlm_max_side: Annotated[int | None, typer.Option(
+        "--vlm-max-side", help="VLM planner/judge: longest image side sent (pixels).")] = None,
+    vlm_format: Annotated[str | None, typer.Option(
+        "--vlm-format", help="VLM planner/judge: image encoding, jpeg or png.")] = None,
+    train_every: Annotated[int | None, typer.Option(
+        "--train-every", help="Every N attempts retrain a Diffusion Policy per task on the successes so "
+        "far, in the background (curve in the report).")] = None,
+    train_steps: Annotated[int, typer.Option("--train-steps", help="Optimiser steps per retraining.")] = 2500,
     config: ConfigOpt = None,
+    workers: WorkersOpt = 1,
+    address: AddressOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
 ) -> None:
-    """Run autonomous play for ATTEMPTS attempts in total (a rerun with the same --out resumes)."""
+    """Run autonomous play for ATTEMPTS attempts in total (a rerun with the same --out resumes,
+    with any number of --workers)."""
     if ctx.invoked_subcommand is not None:
         return
     if out is None:
@@ -282,13 +346,21 @@ def play_cmd(
         from rich.live import Live
 
         from tether.play.config import PlayConfig
+        from tether.play.loop import PlayLoop
         from tether.play.report import write_report
         from tether.sim.play import sim_play_loop
 
+        vlm = {k: v for k, v in (("timeout_s", vlm_timeout), ("budget_s", vlm_budget),
+                                 ("max_attempts", vlm_attempts), ("max_side", vlm_max_side),
+                                 ("image_format", vlm_format)) if v is not None}
         cfg = PlayConfig(out=out, attempts=attempts, seed=seed, planner=planner,
                          fallback_planner=None if fallback_planner in (None, "none") else fallback_planner,
                          evaluator=evaluator, detector=detector, correspondence=correspondence, demos=demos,
-                         demos_per_task=demos_per_task, top_k=top_k, add_successes=grow, library=library)
+                         demos_per_task=demos_per_task, top_k=top_k, add_successes=grow, library=library,
+                         planner_options={**(vlm if planner in VLM_BACKENDS else {}),
+                                          **_options(planner_option)},
+                         evaluator_options={**(vlm if evaluator in VLM_BACKENDS else {}),
+                                            **_options(evaluator_option)})
 
         def table(stats) -> Table:
             s = stats.summary()
@@ -301,23 +373,38 @@ def play_cmd(
                 t.add_row(f"  {task}", str(v["successes"]), f"of {v['attempts']}", "", "")
             return t
 
-        loop = sim_play_loop(cfg, _load(config), allow_changed=allow_changed, log=lambda m: _say(m, "dim"))
+        loop = sim_play_loop(cfg, _load(config), allow_changed=allow_changed, log=lambda m: _say(m, "dim"),
+                             workers=workers, address=address)
+        trainer = None
+        if train_every:
+            from tether.learn.schedule import BackgroundTrainer, TrainEvery
+
+            trainer = BackgroundTrainer(out, out / "play", TrainEvery(train_every, train_steps))
+            for folder in trainer.resume():
+                _say(f"retraining again (it was cut off): {folder}", "dim")
+
+        def on_attempt(_rec, stats) -> None:
+            live.update(table(stats))
+            if trainer is not None:
+                trainer.on_attempt(stats.attempts, loop.success_counts)
+
         with Live(table(loop.stats), console=console, refresh_per_second=2) as live:
-            loop.on_attempt = lambda _rec, stats: live.update(table(stats))
+            loop.on_attempt = on_attempt
             try:
                 stats = loop.run()
             finally:
                 loop.close()
-                loop.world.close()
+                if isinstance(loop, PlayLoop):
+                    loop.world.close()
         write_report(out)
         _say(f"report: {out / 'report' / 'report.md'}")
         if as_json:
             s = stats.summary()
             keys = ("attempts", "successes", "success_rate", "true_successes", "unjudged", "interventions",
                     "interventions_truth", "attempts_per_hour", "per_task", "infeasible", "planner_failures",
-                    "evaluator_failures", "planner_retries", "evaluator_retries")
-            print(json.dumps({**{k: s[k] for k in keys}, "planner": loop.planner.name,
-                              "evaluator": loop.judge.name, "detector": loop.detector.name,
+                    "evaluator_failures", "planner_retries", "evaluator_retries",
+                    "planner_failures_by_reason", "evaluator_failures_by_reason")
+            print(json.dumps({**{k: s[k] for k in keys}, **loop.components, "workers": workers,
                               "correspondence": cfg.correspondence,
                               "privileged": s["privileged_attempts"] > 0}))
     except TetherError as exc:
@@ -344,52 +431,79 @@ def quickstart(
     seed: Annotated[int, typer.Option("--seed")] = 0,
     correspondence: Annotated[str, typer.Option("--correspondence")] = "sift",
     config: ConfigOpt = None,
+    workers: WorkersOpt = 1,
+    address: AddressOpt = None,
 ) -> None:
     """The default job: a snapshot, demos of every task (recorded if missing), and one warped
     rollout per task with its pictures and a success summary."""
     try:
-        from tether.data import EpisodeDataset
-        from tether.sim.demos import ensure_demos, successful_demos
-        from tether.sim.evaluation import run_with_pictures
-        from tether.sim.tasks import TASK_NAMES
-        from tether.viz import contact_sheet, save_image
+        from tether.sim.workers import sim_workers
 
-        sim_snapshot(out / "snapshot", config=config, seed=seed, variant=None, task=None,
-                     distractors=None)
-        demos = out / "demos"
-        with _bar() as bar:
-            tid = bar.add_task("recording demos", total=num * len(TASK_NAMES))
+        pool = sim_workers(workers, address)
+        try:
+            _quickstart(out, num, seed, correspondence, config, pool)
+        finally:
+            if pool is not None:
+                pool.close()
+    except TetherError as exc:
+        _fail(exc)
+
+
+def _quickstart(out: Path, num: int, seed: int, correspondence: str, config: Path | None, pool) -> None:
+    from tether.data import EpisodeDataset
+    from tether.sim.demos import ensure_demos, ensure_demos_of, successful_demos
+    from tether.sim.evaluation import run_with_pictures
+    from tether.sim.tasks import TASK_NAMES
+    from tether.viz import contact_sheet, save_image
+
+    sim_snapshot(out / "snapshot", config=config, seed=seed, variant=None, task=None, distractors=None)
+    demos = out / "demos"
+    with _bar() as bar:
+        tid = bar.add_task("recording demos", total=num * len(TASK_NAMES))
+        if pool is None:
             for task in TASK_NAMES:
                 bar.advance(tid, min(successful_demos(demos, task), num))
                 ensure_demos(task, num, seed, demos, config=_load(config),
                              progress=lambda _a, _s, ok: bar.advance(tid, int(ok)))
-        ds = EpisodeDataset.open(demos)
-        first = {}
-        for m in ds.episodes_meta():
-            first.setdefault(m["task"], m["index"])
-        for task, i in first.items():
-            save_image(out / "demo_sheets" / f"{task}.png", contact_sheet(ds.read(i)))
-        reports = []
-        with _bar() as bar:
-            tid = bar.add_task("warped rollouts", total=len(TASK_NAMES))
+        else:  # every task's attempts at once, stored task after task as above
+            bar.advance(tid, sum(min(successful_demos(demos, t), num) for t in TASK_NAMES))
+            ensure_demos_of([(t, seed) for t in TASK_NAMES], num, demos, workers=pool, config=_load(config),
+                            progress=lambda _j, _a, _s, ok: bar.advance(tid, int(ok)))
+    ds = EpisodeDataset.open(demos)
+    first = {}
+    for m in ds.episodes_meta():
+        first.setdefault(m["task"], m["index"])
+    for task, i in first.items():
+        save_image(out / "demo_sheets" / f"{task}.png", contact_sheet(ds.read(i)))
+    reports: dict[str, dict] = {}
+    with _bar() as bar:
+        tid = bar.add_task("warped rollouts", total=len(TASK_NAMES))
+        kwargs = {"seed": seed, "correspondence": correspondence, "config": _load(config)}
+        if pool is None:
             for task in TASK_NAMES:
-                rep = run_with_pictures(task, demos, out / "rollouts" / task, seed=seed,
-                                        correspondence=correspondence, config=_load(config))
-                reports.append(rep)
+                reports[task] = run_with_pictures(task, demos, out / "rollouts" / task, **kwargs)
                 bar.advance(tid)
-        lines = ["| task | success | source demo | reason |", "|---|---|---|---|"]
-        lines += [f"| {r['task']} | {'yes' if r.get('success') else 'no'} | {r.get('source', '-')} | "
-                  f"{r.get('reason', '')} |" for r in reports]
-        wins = sum(bool(r.get("success")) for r in reports)
-        (out / "summary.md").write_text(
-            f"# tether quickstart\n\n{wins}/{len(reports)} warped rollouts succeeded "
-            f"({correspondence} correspondence, {num} demos per task).\n\n" + "\n".join(lines) + "\n")
-        (out / "summary.json").write_text(json.dumps(reports, indent=2, default=float))
-        Console().print("\n".join(lines), markup=False)
-        _say(f"done: {wins}/{len(reports)} rollouts succeeded; see {out}/summary.md, "
-             f"{out}/rollouts/<task>/ and {out}/demo_sheets/")
-    except TetherError as exc:
-        _fail(exc)
+        else:
+            jobs = [(task, str(demos), kwargs) for task in TASK_NAMES]
+            for j, (rep, files) in pool.rollouts(jobs):
+                for name, data in files.items():
+                    path = out / "rollouts" / TASK_NAMES[j] / name
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    path.write_bytes(data)
+                reports[TASK_NAMES[j]] = rep
+                bar.advance(tid)
+    rows = [reports[t] for t in TASK_NAMES]
+    lines = ["| task | success | source demo | reason |", "|---|---|---|---|"]
+    lines += [f"| {r['task']} | {'yes' if r.get('success') else 'no'} | {r.get('source', '-')} | "
+              f"{r.get('reason', '')} |" for r in rows]
+    wins = sum(bool(r.get("success")) for r in rows)
+    (out / "summary.md").write_text(
+        f"# tether quickstart\n\n{wins}/{len(rows)} warped rollouts succeeded "
+        f"({correspondence} correspondence, {num} demos per task).\n\n" + "\n".join(lines) + "\n")
+    (out / "summary.json").write_text(json.dumps(rows, indent=2, default=float))
+    Console().print("\n".join(lines), markup=False)
+    _say(f"done: {wins}/{len(rows)} rollouts succeeded; see {out}/summary.md, "
+         f"{out}/rollouts/<task>/ and {out}/demo_sheets/")
 
 
 if __name__ == "__main__":

@@ -35,8 +35,10 @@ class PlanStep:
     error: str | None = None  # the configured planner's failure, when a fallback planned instead
     fallback_error: str | None = None
     calls: int = 0  # requests the configured planner made (retries included)
-    retries: tuple[str, ...] = ()  # why each retry happened (e.g. "HTTP 429", "timeout")
+    retries: tuple[str, ...] = ()  # why each retry happened (e.g. "http 429", "timeout")
     seconds: float = 0.0
+    failure: str | None = None  # why the configured planner failed, in one word ("timeout", "malformed")
+    network: dict[str, Any] | None = None  # the call's requests, bytes and images (VLM planners)
 
     @property
     def task(self) -> str | None:
@@ -75,6 +77,8 @@ class JudgeStep:
     retries: tuple[str, ...] = ()
     seconds: float = 0.0  # time the judge itself took
     wait_s: float = 0.0  # time play waited for it (0 when it finished in the background)
+    failure: str | None = None  # why it failed, in one word ("timeout", "malformed", ...)
+    network: dict[str, Any] | None = None  # the call's requests, bytes and images (VLM judges)
 
 
 @dataclass(frozen=True)
@@ -106,6 +110,7 @@ class AttemptRecord:
     started: float = 0.0  # unix time the attempt started
     wall_s: float = 0.0  # wall-clock since the previous commit (or the start of the run)
     timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
+    world: int = 0  # which world ran it (tether play --workers N runs worlds 0..N-1)
     schema: int = SCHEMA
 
     # --- conveniences the loop, the bandit and the report share ---------------------------------
@@ -160,6 +165,7 @@ class AttemptRecord:
             started=float(d.get("started", 0.0)),
             wall_s=float(d.get("wall_s", 0.0)),
             timings={k: float(v) for k, v in (d.get("timings") or {}).items()},
+            world=int(d.get("world", 0)),
         )
 
 
