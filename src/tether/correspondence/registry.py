@@ -1,7 +1,8 @@
 """Matchers by name, so configs and the CLI can pick a backend with a string.
 
-Backends are imported only when asked for: ``sift`` needs OpenCV alone, while ``xfeat`` and
-``dinov2`` need torch (and transformers), which are optional extras and slow to import.
+Backends are imported only when asked for: ``sift`` needs OpenCV alone, while ``xfeat``,
+``dense`` (the matcher trained in the simulated world) and ``dinov2`` need torch (and
+transformers), which are optional extras and slow to import.
 """
 
 from __future__ import annotations
@@ -59,7 +60,14 @@ def _dinov2(**kwargs: Any) -> Matcher:
     return DinoV2Matcher(**_with_config(DenseConfig, kwargs))
 
 
-_FACTORIES: dict[str, MatcherFactory] = {"sift": _sift, "xfeat": _xfeat, "dinov2": _dinov2}
+def _dense(**kwargs: Any) -> Matcher:
+    from tether.correspondence.dense import DenseMatcher
+    from tether.correspondence.xfeat import DenseConfig
+
+    return DenseMatcher(**_with_config(DenseConfig, kwargs))
+
+
+_FACTORIES: dict[str, MatcherFactory] = {"sift": _sift, "xfeat": _xfeat, "dinov2": _dinov2, "dense": _dense}
 
 # the built-in backends; ``registered_matchers()`` also lists ones added at run time
 MATCHERS: tuple[str, ...] = tuple(_FACTORIES)

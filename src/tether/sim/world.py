@@ -57,14 +57,16 @@ class SimWorld:
         variant: str | None = None,
         render: bool = True,
         cameras: list[str] | None = None,
+        mjcf: str | None = None,
     ) -> None:
+        """``mjcf``: a prebuilt model of this config (e.g. with procedural meshes, sim/procedural.py)."""
         cfg = (config or load_config()).with_variant(variant)
         self.config = cfg
         self.variant = variant or "default"
         self.distractor_names = [n for n, o in cfg.objects.items() if o.role == "distractor"][
             : cfg.distractors
         ]
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(cfg, self.distractor_names))
+        self.model = mujoco.MjModel.from_xml_string(mjcf or build_mjcf(cfg, self.distractor_names))
         self.data = mujoco.MjData(self.model)
         self.fruit = cfg.fruit
         self.container = cfg.container
