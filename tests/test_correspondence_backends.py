@@ -169,7 +169,7 @@ def test_sift_empty_query(pair, sift):
 
 
 def test_registry_names_and_errors():
-    assert set(MATCHERS) == {"sift", "xfeat", "dinov2"}
+    assert set(MATCHERS) == {"sift", "xfeat", "dinov2", "dense"}
     assert isinstance(make_matcher("sift"), Matcher)
     with pytest.raises(UnknownMatcherError, match=r"known matchers: .*sift"):
         make_matcher("nope")
