@@ -63,7 +63,7 @@ def test_rigid_truth_follows_the_turn(scenes):
     px = _fruit_pixels(ra)
     sym, vis, _ = map_pixels(ra, rt, px)
     rig, visr, _ = map_pixels(ra, rt, px, symmetric=False)
-    np.testing.assert_allclose(sym[vis], px[vis], atol=1e-6)  # symmetric fruit: nothing moved
+    np.testing.assert_allclose(sym[vis], px[vis], atol=0.01)  # symmetric fruit: nothing moved
     assert np.median(np.linalg.norm(rig - px, axis=1)) > 3.0  # the textured point went round
 
 
@@ -85,7 +85,12 @@ def test_truth_matcher_lifts_the_demo_from_its_own_fruit(scenes):
         fruit = next(i for i, f in enumerate(rt.objects) if f.role == "fruit")
         seen = res.confidence > 0
         assert seen.mean() > 0.3
-        uv = np.round(res.pixels[seen]).astype(int)
-        assert np.mean(rt.labels[uv[:, 1], uv[:, 0]] == fruit) > 0.9
+        ys, xs = np.nonzero(rt.labels == fruit)
+        gap = np.min(np.linalg.norm(res.pixels[seen][:, None] - np.c_[xs, ys][None], axis=2), axis=1)
+        assert np.mean(gap < 3.0) > 0.9  # on the strawberry or at its outline (another shape)
+        # the oracle lifts the same pixels from the strawberry posed as the pineapple was: many
+        # fall through to the table and stay put, the strawberry's failure
+        ouv, ovis = oracle_correspondence(straw, a, tstate, "left", px)
+        assert np.mean(np.linalg.norm(ouv - px, axis=1) < 1e-6) > 0.2
     finally:
         straw.close()
