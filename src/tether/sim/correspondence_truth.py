@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tether.geometry import CameraCalibration, project
+from tether.rotations import quat_to_matrix, rot_z, yaw_of_matrix
 from tether.sim import robot
 from tether.sim.world import SimWorld
 
@@ -56,24 +57,6 @@ class TruthRender:
     depth: NDArray[np.float32]  # (H, W) metres along the optical axis
     labels: NDArray[np.int8]  # (H, W) index into ``objects``, or STATIC
     objects: tuple[ObjectFrame, ...]
-
-
-def _quat_to_mat(q: Any) -> FloatArray:
-    w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def _rot_z(a: float) -> FloatArray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _yaw(R: FloatArray) -> float:
-    return float(np.arctan2(R[1, 0], R[0, 0]))
 
 
 def scene_state(world: SimWorld) -> dict[str, Any]:
@@ -108,7 +91,7 @@ def render_truth(world: SimWorld, camera: str, state: dict[str, Any] | None = No
     for n in names:
         o = w.config.objects[n]
         p = poses[n]
-        frames.append(ObjectFrame(roles[n], p.position.copy(), _quat_to_mat(p.quat),
+        frames.append(ObjectFrame(roles[n], p.position.copy(), quat_to_matrix(p.quat),
                                   np.array([o.radius, o.radius, o.height]), SYMMETRY_ORDER.get(o.kind, 1)))
     body_of_geom = w.model.geom_bodyid
     label_of_body = np.full(w.model.nbody, STATIC, np.int8)
@@ -131,23 +114,26 @@ def lift(render: TruthRender, pixels: FloatArray) -> FloatArray:
     return (rays * z[:, None]) @ cal.world_from_camera[:3, :3].T + cal.world_from_camera[:3, 3]
 
 
-def _target_rotation(src: ObjectFrame, tgt: ObjectFrame) -> FloatArray:
+def _target_rotation(src: ObjectFrame, tgt: ObjectFrame, symmetric: bool = True) -> FloatArray:
     """The target's orientation, less the part of its turn that the symmetry absorbs."""
+    if not symmetric:
+        return tgt.rotation
     order = tgt.symmetry if tgt.symmetry == src.symmetry else min(tgt.symmetry, src.symmetry)
     if order == 1:
         return tgt.rotation
-    dyaw = _yaw(src.rotation) - _yaw(tgt.rotation)
+    dyaw = yaw_of_matrix(src.rotation) - yaw_of_matrix(tgt.rotation)
     if order > 0:
         step = 2 * np.pi / order
         dyaw = step * np.round(dyaw / step)
-    return tgt.rotation @ _rot_z(dyaw)
+    return tgt.rotation @ rot_z(dyaw)
 
 
-def map_pixels(source: TruthRender, target: TruthRender, pixels: Any, *,
-               occlusion_tolerance: float = 0.01) -> tuple[FloatArray, NDArray[np.bool_], NDArray[np.int8]]:
+def map_pixels(source: TruthRender, target: TruthRender, pixels: Any, *, occlusion_tolerance: float = 0.01,
+               symmetric: bool = True) -> tuple[FloatArray, NDArray[np.bool_], NDArray[np.int8]]:
     """Where source pixels went in the target: (target pixels, visible, source labels).
 
     Objects are paired by role; a source object whose role the target lacks gives not-visible.
+    ``symmetric=False`` follows the full turn (the textured surface point itself).
     """
     px = np.asarray(pixels, float).reshape(-1, 2)
     X = lift(source, px)
@@ -166,7 +152,7 @@ def map_pixels(source: TruthRender, target: TruthRender, pixels: Any, *,
         if t is None:
             paired[sel] = False
             continue
-        Rt = _target_rotation(s, t)
+        Rt = _target_rotation(s, t, symmetric)
         local = (X[sel] - s.position) @ s.rotation  # rows: Rs.T @ (x - ps)
         moved[sel] = (local * (t.size / s.size)) @ Rt.T + t.position
     uv, zt = project(target.calibration, moved)
