@@ -71,6 +71,13 @@ class OracleMatcher:
     def __init__(self, world: SimWorld, occlusion_tolerance: float = 0.01) -> None:
         self.world = world
         self.occlusion_tolerance = occlusion_tolerance
+        self._across: Any = None
+
+    def _other_objects(self, state: dict[str, Any]) -> bool:
+        """Whether a view shows other objects than this world's (a demo of another variant)."""
+        roles = state.get("roles") or {}
+        return (roles.get("fruit", self.world.fruit), roles.get("container", self.world.container)) != (
+            self.world.fruit, self.world.container)
 
     def _objects_for_world(self, state: dict[str, Any]) -> dict[str, dict[str, list[float]]]:
         """Rename a state's objects to this world's objects by role."""
@@ -112,6 +119,14 @@ class OracleMatcher:
             if v.calibration is None:
                 raise SimError(f"oracle matcher needs the calibration of view {v.camera!r}")
         w = self.world
+        if self._other_objects(source.sim_state) or self._other_objects(target.sim_state):
+            # lift each view from its own objects: posing this world's strawberry where the demo's
+            # pineapple stood lets pixels above the strawberry fall through to the table
+            from tether.sim.correspondence_truth import TruthMatcher
+
+            if self._across is None:
+                self._across = TruthMatcher(w, self.occlusion_tolerance)
+            return self._across.match(source, px, target)
         for v in (source, target):
             here = w.calibration(v.camera).world_from_camera
             if np.abs(here - v.calibration.world_from_camera).max() > 1e-4:
