@@ -32,7 +32,8 @@ TASK = "pineapple-table-bowl"
 
 def _crop(img: np.ndarray, uv: np.ndarray, half: int = 70) -> np.ndarray:
     u, v = int(np.clip(uv[0], half, img.shape[1] - half)), int(np.clip(uv[1], half, img.shape[0] - half))
-    return cv2.resize(img[v - half : v + half, u - half : u + half], (280, 280), interpolation=cv2.INTER_NEAREST)
+    patch = img[v - half : v + half, u - half : u + half]
+    return cv2.resize(patch, (280, 280), interpolation=cv2.INTER_NEAREST)
 
 
 def study(demos: Path, out: Path, trials: int, variant: str, backend: str, seed: int = 0) -> list[dict]:
@@ -95,7 +96,8 @@ def study(demos: Path, out: Path, trials: int, variant: str, backend: str, seed:
     world.close()
     out.mkdir(parents=True, exist_ok=True)
     if sheets:
-        cv2.imwrite(str(out / f"grasps_{variant}_{backend}.png"), cv2.cvtColor(np.hstack(sheets), cv2.COLOR_RGB2BGR))
+        sheet = cv2.cvtColor(np.hstack(sheets), cv2.COLOR_RGB2BGR)
+        cv2.imwrite(str(out / f"grasps_{variant}_{backend}.png"), sheet)
     (out / f"trials_{variant}_{backend}.json").write_text(json.dumps(rows, indent=1))
     return rows
 

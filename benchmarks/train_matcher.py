@@ -190,7 +190,8 @@ def main() -> None:
             sched.step()
             run_loss.append(float(loss.detach()))
             run_acc.append(acc)
-            bar.update(t, completed=step + 1, info=f"loss {np.mean(run_loss[-50:]):.3f} acc {np.mean(run_acc[-50:]):.2f}")
+            info = f"loss {np.mean(run_loss[-50:]):.3f} acc {np.mean(run_acc[-50:]):.2f}"
+            bar.update(t, completed=step + 1, info=info)
             if (step + 1) % args.checkpoint_every == 0 or step + 1 == args.steps:
                 now = time.perf_counter()
                 elapsed += now - t_last
@@ -206,7 +207,8 @@ def main() -> None:
                 ckpt.with_suffix(".tmp").replace(ckpt)
     args.weights.parent.mkdir(parents=True, exist_ok=True)
     meta = {"dim": net.dim, "widths": list(net.widths), "steps": args.steps, "seed": args.seed,
-            "worlds": args.worlds, "layouts": args.layouts, "held_out": ["apple", "strawberry", "basket", "cup"],
+            "worlds": args.worlds, "layouts": args.layouts,
+            "held_out": ["apple", "strawberry", "basket", "cup"],
             "train_seconds": round(elapsed, 1)}
     torch.save({"state": {k: v.half() for k, v in net.state_dict().items()}, "meta": meta}, args.weights)
     print(f"wrote {args.weights} ({args.weights.stat().st_size / 1e6:.1f} MB) after {elapsed / 60:.1f} min")

@@ -62,7 +62,7 @@ def test_rigid_truth_follows_the_turn(scenes):
     ra, rt = render_truth(world, "left", a), render_truth(world, "left", turned)
     px = _fruit_pixels(ra)
     sym, vis, _ = map_pixels(ra, rt, px)
-    rig, visr, _ = map_pixels(ra, rt, px, symmetric=False)
+    rig, _, _ = map_pixels(ra, rt, px, symmetric=False)
     np.testing.assert_allclose(sym[vis], px[vis], atol=0.01)  # symmetric fruit: nothing moved
     assert np.median(np.linalg.norm(rig - px, axis=1)) > 3.0  # the textured point went round
 
@@ -88,9 +88,10 @@ def test_truth_matcher_lifts_the_demo_from_its_own_fruit(scenes):
         ys, xs = np.nonzero(rt.labels == fruit)
         gap = np.min(np.linalg.norm(res.pixels[seen][:, None] - np.c_[xs, ys][None], axis=2), axis=1)
         assert np.mean(gap < 3.0) > 0.9  # on the strawberry or at its outline (another shape)
-        # the oracle lifts the same pixels from the strawberry posed as the pineapple was: many
-        # fall through to the table and stay put, the strawberry's failure
+        # the oracle used to lift them from the strawberry posed as the pineapple was (many fell
+        # through to the table and stayed put); it now lifts each view from its own objects
         ouv, ovis = oracle_correspondence(straw, a, tstate, "left", px)
-        assert np.mean(np.linalg.norm(ouv - px, axis=1) < 1e-6) > 0.2
+        np.testing.assert_array_equal(ovis, seen)
+        np.testing.assert_allclose(ouv[seen], res.pixels[seen], atol=1e-6)
     finally:
         straw.close()

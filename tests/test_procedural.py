@@ -42,7 +42,8 @@ def test_procedural_mjcf_swaps_only_the_procedural_meshes():
     rng = np.random.default_rng(3)
     f, c = sample_fruit(rng, "pf", held), sample_container(rng, "pc", held)
     cfg = procedural_config(f, c)
-    assert set(cfg.objects) >= {"pf", "pc"} and not set(cfg.objects) & {"apple", "strawberry", "basket", "cup"}
+    assert set(cfg.objects) >= {"pf", "pc"}
+    assert not set(cfg.objects) & {"apple", "strawberry", "basket", "cup"}
     assert procedural_mjcf(cfg, [f, c]) != build_mjcf(cfg)
 
 

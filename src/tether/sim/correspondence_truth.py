@@ -222,5 +222,5 @@ class TruthMatcher:
                 raise ValueError(f"truth matcher needs the scene state of view {v.camera!r}")
         src = render_truth(self._world_for(source.sim_state), source.camera, source.sim_state)
         tgt = render_truth(self._world_for(target.sim_state), target.camera, target.sim_state)
-        uv, vis, lab = map_pixels(src, tgt, px, occlusion_tolerance=self.occlusion_tolerance)
+        uv, vis, _ = map_pixels(src, tgt, px, occlusion_tolerance=self.occlusion_tolerance)
         return MatchResult(uv, vis.astype(float))

@@ -40,8 +40,9 @@ def render_world(index: int, cfg: RenderConfig) -> dict[str, NDArray]:
     """Arrays of one world: rgb (L, C, H, W, 3), depth, labels, frames (L, 2, 17), calibrations."""
     rng = np.random.default_rng([cfg.seed, index, 77])
     u = rng.random()
-    world = procedural_world(cfg.seed * 100_003 + index, default_fruit=u < cfg.default_object_fraction,
-                             default_container=cfg.default_object_fraction <= u < 2 * cfg.default_object_fraction)
+    frac = cfg.default_object_fraction
+    world = procedural_world(cfg.seed * 100_003 + index, default_fruit=u < frac,
+                             default_container=frac <= u < 2 * frac)
     try:
         cams = world.config.static_cameras
         rgb, depth, labels, frames = [], [], [], []
@@ -126,7 +127,8 @@ class RenderSet:
         nl = self.worlds[ws]["rgb"].shape[0]
         if rng.random() < cross_fraction and n > 1:
             wt = int((ws + rng.integers(1, n)) % n)
-            return (ws, int(rng.integers(nl)), cam), (wt, int(rng.integers(self.worlds[wt]["rgb"].shape[0])), cam)
+            lt = int(rng.integers(self.worlds[wt]["rgb"].shape[0]))
+            return (ws, int(rng.integers(nl)), cam), (wt, lt, cam)
         la, lb = rng.choice(nl, 2, replace=nl < 2)
         return (ws, int(la), cam), (ws, int(lb), cam)
 

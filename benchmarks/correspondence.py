@@ -1,0 +1,278 @@
+"""Correspondence benchmark with ground truth: PCK, triangulated waypoint error, time per decision.
+
+    python benchmarks/correspondence.py --demos runs/demos \
+        [--out benchmarks/results/correspondence] [--backends sift,xfeat,dense,oracle] [--scenes 8]
+
+Groups of pairs, all at 640x480 and seen by the same static camera:
+
+* ``in-distribution``: the 10 pineapple-table-bowl demos' first frames -> new scenes of the
+  same task (seeds disjoint from the demos', as ``tether eval`` draws them);
+* ``apple``, ``strawberry``, ``basket``, ``cup``: the same demos -> scenes with that variant;
+* ``turn N``: one scene -> the same scene with the fruit and the container turned N degrees.
+
+Queries are the demos' waypoint keypoints (what the policy matches) and 40 seeded pixels on the
+objects of each source view. Ground truth comes from the simulator (``tether.sim.correspondence_truth``,
+the oracle's definition): a surface point keeps its place relative to its object, the turn about a
+symmetric object's axis is dropped, and only points visible in the target count. For the variant
+groups that truth is the oracle's *size-aware mapping* to another object (a point keeps its
+relative place on the apple), not a physical identity; each scene is lifted from its own objects.
+The turn groups are also scored against the rigid truth (the textured surface point itself).
+PCK@k is the fraction of visible points matched within k pixels; the 3-D error is between
+waypoints triangulated from matched and from true pixels in the two views. Time per decision is
+what matching 10 demos into both views of one scene takes (first scene cold, then warm medians).
+``oracle`` is a sanity row (the oracle matcher itself, against the same truth). ``dinov2`` is not
+run: only a tiny random model can be had here, whose numbers would mean nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tether.correspondence.base import Matcher, View
+from tether.correspondence.feature_cache import FeatureCache
+from tether.correspondence.registry import make_matcher
+from tether.evaluation import trial_rng
+from tether.geometry import triangulate_midpoint
+from tether.sim.config import load_config
+from tether.sim.correspondence_truth import map_pixels, oracle_correspondence, render_truth, scene_state
+from tether.sim.layout import sample_layout
+from tether.sim.world import SimWorld
+from tether.summary import load_summaries
+
+TASK = "pineapple-table-bowl"
+CAMS = ("left", "right")
+THRESHOLDS = (2, 5, 10)
+TURNS = (0, 15, 30, 60, 90, 180)
+
+
+def _object_points(labels: np.ndarray, rng: np.random.Generator, n: int) -> np.ndarray:
+    ys, xs = np.nonzero(labels >= 0)
+    pick = rng.choice(len(xs), min(n, len(xs)), replace=False)
+    return np.c_[xs[pick], ys[pick]].astype(float)
+
+
+def _pck(err: np.ndarray) -> dict[str, float]:
+    return {f"pck@{k}": float(np.mean(err <= k)) if len(err) else float("nan") for k in THRESHOLDS}
+
+
+def _turned(state: dict[str, Any], degrees: float) -> dict[str, Any]:
+    from tether.rotations import quat_multiply
+
+    a = np.deg2rad(degrees)
+    dq = np.array([np.cos(a / 2), 0.0, 0.0, np.sin(a / 2)])
+    objs = {k: {"position": v["position"], "quat": list(quat_multiply(dq, np.asarray(v["quat"])))}
+            for k, v in state["objects"].items()}
+    return {**state, "objects": objs}
+
+
+class Bench:
+    def __init__(self, demos: Path, backends: list[str], scenes: int, seed: int) -> None:
+        self.cfg = load_config()
+        self.summaries = load_summaries(demos, TASK, limit=10)
+        self.demo_world = SimWorld(self.cfg, cameras=list(CAMS))
+        self.scenes, self.seed = scenes, seed
+        self.matchers: dict[str, Matcher | None] = {}
+        self.notes: dict[str, str] = {"dinov2": "skipped: only a tiny random model is available here"}
+        self._cache_dir = tempfile.TemporaryDirectory()
+        for b in backends:
+            if b == "oracle":
+                self.matchers[b] = None
+                continue
+            try:
+                m = make_matcher(b)
+            except Exception as exc:  # a missing extra or missing weights: say so in the table
+                self.notes[b] = f"skipped: {exc}"
+                continue
+            attach = getattr(m, "attach_cache", None)
+            if attach is not None:
+                attach(FeatureCache(Path(self._cache_dir.name) / b))
+            self.matchers[b] = m
+        self.demo_truth = {(d.episode, c): render_truth(self.demo_world, c, d.sim_state)
+                           for d in self.summaries for c in CAMS}
+
+    def _match(self, backend: str, world: SimWorld, src_img: np.ndarray, src_state: dict, tgt_img: np.ndarray,
+               tgt_state: dict, cam: str, px: np.ndarray, persistent: bool) -> np.ndarray:
+        if backend == "oracle":
+            return oracle_correspondence(world, src_state, tgt_state, cam, px)[0]
+        m = self.matchers[backend]
+        assert m is not None
+        cal = world.calibration(cam)
+        return m.match(View(src_img, cam, cal, persistent=persistent), px, View(tgt_img, cam, cal)).pixels
+
+    def demo_group(self, variant: str | None) -> dict[str, Any]:
+        """Every demo -> ``scenes`` new scenes of the task (optionally with a variant)."""
+        world = SimWorld(self.cfg, variant=variant, cameras=list(CAMS))
+        rows: dict[str, dict[str, list]] = {b: {"kp": [], "obj": [], "w3d": [], "t": []}
+                                            for b in self.matchers}
+        for s in range(self.scenes):
+            world.reset(sample_layout(world, trial_rng(self.seed, s), TASK))
+            imgs = world.render(list(CAMS))
+            tstate = scene_state(world)
+            truth_t = {c: render_truth(world, c, tstate) for c in CAMS}
+            queries = {}
+            for d in self.summaries:
+                rng = np.random.default_rng([self.seed, d.episode, s])
+                for c in CAMS:
+                    obj = _object_points(self.demo_truth[d.episode, c].labels, rng, 40)
+                    px = np.r_[d.keypoints[c], obj]
+                    uv, vis, _ = map_pixels(self.demo_truth[d.episode, c], truth_t[c], px)
+                    queries[d.episode, c] = (px, uv, vis, len(d.keypoints[c]))
+            for b in self.matchers:
+                t0 = time.perf_counter()
+                got = {k: self._match(b, world, d.images[k[1]], d.sim_state, imgs[k[1]], tstate, k[1], q[0],
+                                      True)
+                       for d in self.summaries for k, q in queries.items() if k[0] == d.episode}
+                rows[b]["t"].append(time.perf_counter() - t0)
+                for d in self.summaries:
+                    for c in CAMS:
+                        px, uv, vis, nk = queries[d.episode, c]
+                        err = np.linalg.norm(got[d.episode, c] - uv, axis=1)
+                        rows[b]["kp"] += err[:nk][vis[:nk]].tolist()
+                        rows[b]["obj"] += err[nk:][vis[nk:]].tolist()
+                    _, ua, va, nk = queries[d.episode, "left"]
+                    _, ub, vb, _ = queries[d.episode, "right"]
+                    both = va[:nk] & vb[:nk]
+                    if both.any():
+                        cal_a, cal_b = world.calibration("left"), world.calibration("right")
+                        w_true, _ = triangulate_midpoint(cal_a, ua[:nk][both], cal_b, ub[:nk][both])
+                        w_got, _ = triangulate_midpoint(cal_a, got[d.episode, "left"][:nk][both], cal_b,
+                                                        got[d.episode, "right"][:nk][both])
+                        gap = np.atleast_2d(w_got) - np.atleast_2d(w_true)
+                        rows[b]["w3d"] += np.linalg.norm(gap, axis=1).tolist()
+        world.close()
+        return {b: self._summarise(r) for b, r in rows.items()}
+
+    def turn_groups(self) -> dict[str, Any]:
+        """One scene -> the same scene with both objects turned; object points only."""
+        world = SimWorld(self.cfg, cameras=list(CAMS))
+        out: dict[str, Any] = {}
+        for deg in TURNS:
+            rows = {b: {"obj": [], "rigid": [], "t": []} for b in self.matchers}
+            for s in range(self.scenes):
+                world.reset(sample_layout(world, trial_rng(self.seed + 1, s), TASK))
+                sstate = scene_state(world)
+                tstate = _turned(sstate, deg)
+                src_imgs = world.render(list(CAMS))
+                world.pose_objects(tstate["objects"])
+                tgt_imgs = world.render(list(CAMS))
+                world.pose_objects(sstate["objects"])
+                for c in CAMS:
+                    ts, tt = render_truth(world, c, sstate), render_truth(world, c, tstate)
+                    px = _object_points(ts.labels, np.random.default_rng([self.seed, s, 5]), 60)
+                    uv, vis, _ = map_pixels(ts, tt, px)
+                    uvr, visr, _ = map_pixels(ts, tt, px, symmetric=False)
+                    for b in self.matchers:
+                        t0 = time.perf_counter()
+                        got = self._match(b, world, src_imgs[c], sstate, tgt_imgs[c], tstate, c, px, False)
+                        rows[b]["t"].append(time.perf_counter() - t0)
+                        rows[b]["obj"] += np.linalg.norm(got - uv, axis=1)[vis].tolist()
+                        rows[b]["rigid"] += np.linalg.norm(got - uvr, axis=1)[visr].tolist()
+            out[f"turn {deg}"] = {
+                b: {"object_points": {**_pck(np.array(r["obj"])), "n": len(r["obj"])},
+                    "object_points_rigid_truth": {**_pck(np.array(r["rigid"])), "n": len(r["rigid"])}}
+                for b, r in rows.items()}
+        world.close()
+        return out
+
+    @staticmethod
+    def _summarise(r: dict[str, list]) -> dict[str, Any]:
+        w = np.array(r["w3d"])
+        t = np.array(r["t"])
+        return {"keypoints": {**_pck(np.array(r["kp"])), "n": len(r["kp"])},
+                "object_points": {**_pck(np.array(r["obj"])), "n": len(r["obj"])},
+                "waypoint_error_mm": {"median": float(np.median(w) * 1000) if len(w) else float("nan"),
+                                      "within_10mm": float(np.mean(w < 0.01)) if len(w) else float("nan"),
+                                      "n": len(w)},
+                "decision_s": {"first": float(t[0]) if len(t) else float("nan"),
+                               "warm_median": float(np.median(t[1:])) if len(t) > 1 else float("nan")}}
+
+
+def figure(results: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = [g for g in results if not g.startswith("turn")]
+    backends = list(results[groups[0]])
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.2))
+    width = 0.8 / len(backends)
+    for i, b in enumerate(backends):
+        vals = [results[g][b]["object_points"]["pck@10"] for g in groups]
+        axes[0].bar(np.arange(len(groups)) + i * width, vals, width, label=b)
+    axes[0].set_xticks(np.arange(len(groups)) + 0.4 - width / 2, groups)
+    axes[0].set_ylabel("PCK@10 px (object points)")
+    axes[0].set_ylim(0, 1)
+    axes[0].legend()
+    axes[0].set_title("demo -> scene (variants: size-aware truth)")
+    for b in backends:
+        axes[1].plot(TURNS, [results[f"turn {d}"][b]["object_points"]["pck@5"] for d in TURNS], "o-", label=b)
+    axes[1].set_xlabel("turn of both objects (deg)")
+    axes[1].set_ylabel("PCK@5 px (oracle truth, symmetry dropped)")
+    axes[1].set_ylim(0, 1)
+    axes[1].legend()
+    axes[1].set_title("same objects, turned")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def table(results: dict[str, Any]) -> str:
+    lines = ["| group | backend | kp PCK@2 | kp PCK@5 | kp PCK@10 | obj PCK@2 | obj PCK@5 | obj PCK@10 | "
+             "waypoint err median (mm) | within 1 cm | decision s (first / warm median) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for g, per in results.items():
+        for b, r in per.items():
+            o = r["object_points"]
+            if g.startswith("turn"):
+                rr = r["object_points_rigid_truth"]
+                lines.append(f"| {g} | {b} | – | – | – | {o['pck@2']:.2f} | {o['pck@5']:.2f} | "
+                             f"{o['pck@10']:.2f} | rigid truth: {rr['pck@5']:.2f} @5 / "
+                             f"{rr['pck@10']:.2f} @10 | | |")
+                continue
+            k, w, t = r["keypoints"], r["waypoint_error_mm"], r["decision_s"]
+            lines.append(f"| {g} | {b} | {k['pck@2']:.2f} | {k['pck@5']:.2f} | {k['pck@10']:.2f} | "
+                         f"{o['pck@2']:.2f} | {o['pck@5']:.2f} | {o['pck@10']:.2f} | {w['median']:.1f} | "
+                         f"{w['within_10mm']:.2f} | {t['first']:.2f} / {t['warm_median']:.2f} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--demos", type=Path, required=True)
+    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/correspondence"))
+    ap.add_argument("--backends", default="sift,xfeat,dense,oracle")
+    ap.add_argument("--scenes", type=int, default=8)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--groups", default="in-distribution,apple,strawberry,basket,cup,turns")
+    args = ap.parse_args()
+    bench = Bench(args.demos, [b for b in args.backends.split(",") if b], args.scenes, args.seed)
+    results: dict[str, Any] = {}
+    for g in args.groups.split(","):
+        t0 = time.perf_counter()
+        if g == "turns":
+            results.update(bench.turn_groups())
+        else:
+            results[g] = bench.demo_group(None if g == "in-distribution" else g)
+        print(f"{g}: {time.perf_counter() - t0:.0f} s", flush=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    text = table(results)
+    print(text)
+    meta = {"demos": str(args.demos), "task": TASK, "scenes_per_group": args.scenes, "seed": args.seed,
+            "resolution": [640, 480], "notes": bench.notes,
+            "truth": "tether.sim.correspondence_truth (oracle definition; size-aware for variants)"}
+    (args.out / "correspondence.json").write_text(json.dumps({"meta": meta, "results": results}, indent=1))
+    notes = "\n".join(f"- {k}: {v}" for k, v in bench.notes.items())
+    (args.out / "correspondence.md").write_text(f"{text}\n\n{notes}\n")
+    if any(g.startswith("turn") for g in results) and any(not g.startswith("turn") for g in results):
+        figure(results, args.out / "correspondence.png")
+
+
+if __name__ == "__main__":
+    main()
