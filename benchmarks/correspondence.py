@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -251,7 +252,11 @@ def main() -> None:
     ap.add_argument("--scenes", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--groups", default="in-distribution,apple,strawberry,basket,cup,turns")
+    ap.add_argument("--combine-only", action="store_true", help="rebuild the table from the files in --out")
     args = ap.parse_args()
+    if args.combine_only:
+        combine(args.out)
+        return
     bench = Bench(args.demos, [b for b in args.backends.split(",") if b], args.scenes, args.seed)
     results: dict[str, Any] = {}
     for g in args.groups.split(","):
@@ -262,16 +267,38 @@ def main() -> None:
             results[g] = bench.demo_group(None if g == "in-distribution" else g)
         print(f"{g}: {time.perf_counter() - t0:.0f} s", flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
+    meta = {"demos": str(args.demos), "task": TASK, "scenes_per_group": args.scenes, "seed": args.seed,
+            "resolution": [640, 480], "notes": bench.notes, "load_average_at_end": list(os.getloadavg()),
+            "truth": "tether.sim.correspondence_truth (oracle definition; size-aware for variants)"}
+    for b in bench.matchers:  # one file per backend, so backends can be run at different times
+        per = {g: r[b] for g, r in results.items()}
+        blob = json.dumps({"meta": meta, "results": per}, indent=1)
+        (args.out / f"correspondence_{b}.json").write_text(blob)
+    combine(args.out)
+
+
+def combine(out: Path) -> None:
+    """Table, JSON and figure over every backend's file in ``out``."""
+    results: dict[str, Any] = {}
+    notes: dict[str, str] = {}
+    for f in sorted(out.glob("correspondence_*.json")):
+        blob = json.loads(f.read_text())
+        b = f.stem.removeprefix("correspondence_")
+        notes.update(blob["meta"]["notes"])
+        m = blob["meta"]
+        notes[f"{b} run"] = (f"{m['scenes_per_group']} scenes per group, seed {m['seed']}, "
+                             f"load average at end {[round(x, 1) for x in m['load_average_at_end']]}")
+        for g, r in blob["results"].items():
+            results.setdefault(g, {})[b] = r
+    order = ["in-distribution", "apple", "strawberry", "basket", "cup", *(f"turn {d}" for d in TURNS)]
+    results = {g: results[g] for g in order if g in results}
     text = table(results)
     print(text)
-    meta = {"demos": str(args.demos), "task": TASK, "scenes_per_group": args.scenes, "seed": args.seed,
-            "resolution": [640, 480], "notes": bench.notes,
-            "truth": "tether.sim.correspondence_truth (oracle definition; size-aware for variants)"}
-    (args.out / "correspondence.json").write_text(json.dumps({"meta": meta, "results": results}, indent=1))
-    notes = "\n".join(f"- {k}: {v}" for k, v in bench.notes.items())
-    (args.out / "correspondence.md").write_text(f"{text}\n\n{notes}\n")
+    (out / "correspondence.json").write_text(json.dumps({"notes": notes, "results": results}, indent=1))
+    lines = "\n".join(f"- {k}: {v}" for k, v in notes.items())
+    (out / "correspondence.md").write_text(f"{text}\n\n{lines}\n")
     if any(g.startswith("turn") for g in results) and any(not g.startswith("turn") for g in results):
-        figure(results, args.out / "correspondence.png")
+        figure(results, out / "correspondence.png")
 
 
 if __name__ == "__main__":
