@@ -83,7 +83,8 @@ def main() -> None:
                                   num_demos=k, variant=variant, cross_view=args.cross_view)
             entry = {**res.summary(), "cross_view": args.cross_view, "latency": latency_split(res),
                      "wall_s": time.perf_counter() - t0,
-                     "failures": [r.reason for r in res.results if not r.success]}
+                     "failures": [r.reason for r in res.results if not r.success],
+                     "trials": res.to_dict()["results"]}
             if policy == "pose-oracle":
                 entry["correspondence"] = "none"
             results.append(entry)
