@@ -46,7 +46,8 @@ def test_map_covers_the_image_on_a_four_pixel_grid():
     img = _scene()
     dm = m.descriptor_map(img)
     assert dm.image_hw == (240, 320)
-    assert dm.fmap.shape[1:] == (60, 80) and dm.cell_px == pytest.approx(4.0)
+    assert dm.fmap.shape[1:] == (64, 80) and dm.cell_px == pytest.approx(4.0)  # half, padded to 16
+    assert dm.extent_hw == (256.0, 320.0)
 
 
 def test_unchanged_points_stay_and_moved_object_is_found():
