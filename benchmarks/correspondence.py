@@ -19,7 +19,9 @@ relative place on the apple), not a physical identity; each scene is lifted from
 The turn groups are also scored against the rigid truth (the textured surface point itself).
 PCK@k is the fraction of visible points matched within k pixels; the 3-D error is between
 waypoints triangulated from matched and from true pixels in the two views. Time per decision is
-what matching 10 demos into both views of one scene takes (first scene cold, then warm medians).
+what matching all queries (keypoints and object points) of 10 demos into both views of one scene
+takes (first scene cold, then the median): an upper bound on a decision, which matches only the
+keypoints (``tether eval --json`` and ``benchmarks/policy_table.py`` measure that).
 ``oracle`` is a sanity row (the oracle matcher itself, against the same truth). ``dinov2`` is not
 run: only a tiny random model can be had here, whose numbers would mean nothing.
 """
@@ -226,7 +228,8 @@ def figure(results: dict[str, Any], path: Path) -> None:
 
 def table(results: dict[str, Any]) -> str:
     lines = ["| group | backend | kp PCK@2 | kp PCK@5 | kp PCK@10 | obj PCK@2 | obj PCK@5 | obj PCK@10 | "
-             "waypoint err median (mm) | within 1 cm | decision s (first / warm median) |",
+             "waypoint err median (mm) | within 1 cm | "
+             "s per scene: 10 demos x 2 views x ~44 points (first / median) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for g, per in results.items():
         for b, r in per.items():
