@@ -41,11 +41,12 @@ import numpy as np
 from tether.correspondence.base import Matcher, View
 from tether.correspondence.feature_cache import FeatureCache
 from tether.correspondence.registry import make_matcher
-from tether.evaluation import trial_rng
 from tether.geometry import triangulate_midpoint
+from tether.rotations import quat_multiply
 from tether.sim.config import load_config
-from tether.sim.correspondence_truth import map_pixels, oracle_correspondence, render_truth, scene_state
-from tether.sim.layout import sample_layout
+from tether.sim.correspondence_truth import SceneRenderer, TruthRender, map_pixels
+from tether.sim.evaluation import trial_rng
+from tether.sim.truth import SceneRecord
 from tether.sim.world import SimWorld
 from tether.summary import load_summaries
 
@@ -65,28 +66,27 @@ def _pck(err: np.ndarray) -> dict[str, float]:
     return {f"pck@{k}": float(np.mean(err <= k)) if len(err) else float("nan") for k in THRESHOLDS}
 
 
-def _turned(state: dict[str, Any], degrees: float) -> dict[str, Any]:
-    from tether.rotations import quat_multiply
-
+def _turned(scene: SceneRecord, degrees: float) -> SceneRecord:
     a = np.deg2rad(degrees)
     dq = np.array([np.cos(a / 2), 0.0, 0.0, np.sin(a / 2)])
     objs = {k: {"position": v["position"], "quat": list(quat_multiply(dq, np.asarray(v["quat"])))}
-            for k, v in state["objects"].items()}
-    return {**state, "objects": objs}
+            for k, v in scene.objects.items()}
+    return SceneRecord(objs, scene.roles, scene.variant)
 
 
 class Bench:
     def __init__(self, demos: Path, backends: list[str], scenes: int, seed: int) -> None:
         self.cfg = load_config()
         self.summaries = load_summaries(demos, TASK, limit=10)
-        self.demo_world = SimWorld(self.cfg, cameras=list(CAMS))
+        if not self.summaries:
+            raise SystemExit(f"{demos}: no demos of {TASK}")
         self.scenes, self.seed = scenes, seed
-        self.matchers: dict[str, Matcher | None] = {}
+        self.backends = backends
+        self.matchers: dict[str, Matcher] = {}
         self.notes: dict[str, str] = {"dinov2": "skipped: only a tiny random model is available here"}
         self._cache_dir = tempfile.TemporaryDirectory()
         for b in backends:
-            if b == "oracle":
-                self.matchers[b] = None
+            if b == "oracle":  # privileged: built per world, with that world's truth
                 continue
             try:
                 m = make_matcher(b)
@@ -97,28 +97,31 @@ class Bench:
             if attach is not None:
                 attach(FeatureCache(Path(self._cache_dir.name) / b))
             self.matchers[b] = m
-        self.demo_truth = {(d.episode, c): render_truth(self.demo_world, c, d.sim_state)
+        self.run = [b for b in backends if b in self.matchers or b == "oracle"]
+        demo_world = SimWorld(self.cfg, cameras=list(CAMS))
+        renderer = SceneRenderer(demo_world.truth)
+        self.demo_scene = {d.episode: demo_world.truth.scene_at(d.origin("first")) for d in self.summaries}
+        self.demo_truth = {(d.episode, c): renderer.render(self.demo_scene[d.episode], c)
                            for d in self.summaries for c in CAMS}
+        renderer.close()
+        demo_world.close()
 
-    def _match(self, backend: str, world: SimWorld, src_img: np.ndarray, src_state: dict, tgt_img: np.ndarray,
-               tgt_state: dict, cam: str, px: np.ndarray, persistent: bool) -> np.ndarray:
-        if backend == "oracle":
-            return oracle_correspondence(world, src_state, tgt_state, cam, px)[0]
-        m = self.matchers[backend]
-        assert m is not None
-        cal = world.calibration(cam)
-        return m.match(View(src_img, cam, cal, persistent=persistent), px, View(tgt_img, cam, cal)).pixels
+    def _world(self, variant: str | None) -> tuple[SimWorld, dict[str, Matcher], SceneRenderer]:
+        world = SimWorld(self.cfg, variant=variant, cameras=list(CAMS), noise_seed=self.seed)
+        ms = {b: self.matchers[b] if b != "oracle" else make_matcher("oracle", truth=world.truth)
+              for b in self.run}
+        return world, ms, SceneRenderer(world.truth)
 
     def demo_group(self, variant: str | None) -> dict[str, Any]:
         """Every demo -> ``scenes`` new scenes of the task (optionally with a variant)."""
-        world = SimWorld(self.cfg, variant=variant, cameras=list(CAMS))
-        rows: dict[str, dict[str, list]] = {b: {"kp": [], "obj": [], "w3d": [], "t": []}
-                                            for b in self.matchers}
+        world, ms, renderer = self._world(variant)
+        rows: dict[str, dict[str, list]] = {b: {"kp": [], "obj": [], "w3d": [], "t": []} for b in ms}
         for s in range(self.scenes):
-            world.reset(sample_layout(world, trial_rng(self.seed, s), TASK))
-            imgs = world.render(list(CAMS))
-            tstate = scene_state(world)
-            truth_t = {c: render_truth(world, c, tstate) for c in CAMS}
+            world.truth.reset_scene(trial_rng(self.seed, s), TASK)
+            world.relight()  # the light drifts from one episode to the next
+            obs = world.observe()
+            scene = world.truth.scene_at(obs.frame_id)
+            truth_t = {c: renderer.render(scene, c) for c in CAMS}
             queries = {}
             for d in self.summaries:
                 rng = np.random.default_rng([self.seed, d.episode, s])
@@ -127,11 +130,13 @@ class Bench:
                     px = np.r_[d.keypoints[c], obj]
                     uv, vis, _ = map_pixels(self.demo_truth[d.episode, c], truth_t[c], px)
                     queries[d.episode, c] = (px, uv, vis, len(d.keypoints[c]))
-            for b in self.matchers:
+            for b, m in ms.items():
                 t0 = time.perf_counter()
-                got = {k: self._match(b, world, d.images[k[1]], d.sim_state, imgs[k[1]], tstate, k[1], q[0],
-                                      True)
-                       for d in self.summaries for k, q in queries.items() if k[0] == d.episode}
+                got = {}
+                for d in self.summaries:
+                    for c in CAMS:
+                        src = View(d.images[c], c, d.calibration[c], d.origin("first"), persistent=True)
+                        got[d.episode, c] = m.match(src, queries[d.episode, c][0], View.of(obs, c)).pixels
                 rows[b]["t"].append(time.perf_counter() - t0)
                 for d in self.summaries:
                     for c in CAMS:
@@ -143,37 +148,38 @@ class Bench:
                     _, ub, vb, _ = queries[d.episode, "right"]
                     both = va[:nk] & vb[:nk]
                     if both.any():
-                        cal_a, cal_b = world.calibration("left"), world.calibration("right")
+                        cal_a, cal_b = obs.calibrations["left"], obs.calibrations["right"]
                         w_true, _ = triangulate_midpoint(cal_a, ua[:nk][both], cal_b, ub[:nk][both])
                         w_got, _ = triangulate_midpoint(cal_a, got[d.episode, "left"][:nk][both], cal_b,
                                                         got[d.episode, "right"][:nk][both])
                         gap = np.atleast_2d(w_got) - np.atleast_2d(w_true)
                         rows[b]["w3d"] += np.linalg.norm(gap, axis=1).tolist()
+        renderer.close()
         world.close()
         return {b: self._summarise(r) for b, r in rows.items()}
 
     def turn_groups(self) -> dict[str, Any]:
         """One scene -> the same scene with both objects turned; object points only."""
-        world = SimWorld(self.cfg, cameras=list(CAMS))
+        world, ms, renderer = self._world(None)
         out: dict[str, Any] = {}
         for deg in TURNS:
-            rows = {b: {"obj": [], "rigid": [], "t": []} for b in self.matchers}
+            rows = {b: {"obj": [], "rigid": [], "t": []} for b in ms}
             for s in range(self.scenes):
-                world.reset(sample_layout(world, trial_rng(self.seed + 1, s), TASK))
-                sstate = scene_state(world)
-                tstate = _turned(sstate, deg)
-                src_imgs = world.render(list(CAMS))
-                world.pose_objects(tstate["objects"])
-                tgt_imgs = world.render(list(CAMS))
-                world.pose_objects(sstate["objects"])
+                world.truth.reset_scene(trial_rng(self.seed + 1, s), TASK)
+                before = world.observe()
+                sscene = world.truth.scene_at(before.frame_id)
+                world.pose_objects(_turned(sscene, deg).objects)
+                after = world.observe()
+                tscene = world.truth.scene_at(after.frame_id)
                 for c in CAMS:
-                    ts, tt = render_truth(world, c, sstate), render_truth(world, c, tstate)
+                    ts: TruthRender = renderer.render(sscene, c)
+                    tt = renderer.render(tscene, c)
                     px = _object_points(ts.labels, np.random.default_rng([self.seed, s, 5]), 60)
                     uv, vis, _ = map_pixels(ts, tt, px)
                     uvr, visr, _ = map_pixels(ts, tt, px, symmetric=False)
-                    for b in self.matchers:
+                    for b, m in ms.items():
                         t0 = time.perf_counter()
-                        got = self._match(b, world, src_imgs[c], sstate, tgt_imgs[c], tstate, c, px, False)
+                        got = m.match(View.of(before, c), px, View.of(after, c)).pixels
                         rows[b]["t"].append(time.perf_counter() - t0)
                         rows[b]["obj"] += np.linalg.norm(got - uv, axis=1)[vis].tolist()
                         rows[b]["rigid"] += np.linalg.norm(got - uvr, axis=1)[visr].tolist()
@@ -181,6 +187,7 @@ class Bench:
                 b: {"object_points": {**_pck(np.array(r["obj"])), "n": len(r["obj"])},
                     "object_points_rigid_truth": {**_pck(np.array(r["rigid"])), "n": len(r["rigid"])}}
                 for b, r in rows.items()}
+        renderer.close()
         world.close()
         return out
 
@@ -273,7 +280,7 @@ def main() -> None:
     meta = {"demos": str(args.demos), "task": TASK, "scenes_per_group": args.scenes, "seed": args.seed,
             "resolution": [640, 480], "notes": bench.notes, "load_average_at_end": list(os.getloadavg()),
             "truth": "tether.sim.correspondence_truth (oracle definition; size-aware for variants)"}
-    for b in bench.matchers:  # one file per backend, so backends can be run at different times
+    for b in bench.run:  # one file per backend, so backends can be run at different times
         per = {g: r[b] for g, r in results.items()}
         blob = json.dumps({"meta": meta, "results": per}, indent=1)
         (args.out / f"correspondence_{b}.json").write_text(blob)

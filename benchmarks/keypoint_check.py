@@ -18,10 +18,9 @@ import numpy as np
 
 from tether.correspondence.base import View
 from tether.correspondence.registry import make_matcher
-from tether.evaluation import trial_rng
 from tether.sim.config import load_config
-from tether.sim.correspondence_truth import map_pixels, render_truth, scene_state
-from tether.sim.layout import sample_layout
+from tether.sim.correspondence_truth import SceneRenderer, map_pixels
+from tether.sim.evaluation import trial_rng
 from tether.sim.world import SimWorld
 from tether.summary import load_summaries
 
@@ -38,18 +37,19 @@ def main() -> None:
     args = ap.parse_args()
     cfg = load_config()
     summaries = load_summaries(args.demos, TASK, limit=args.demos_used)
-    demo_world = SimWorld(cfg, cameras=["left"])
     world = SimWorld(cfg, variant=args.variant, cameras=["left"])
-    matcher = make_matcher(args.backend)
-    world.reset(sample_layout(world, trial_rng(0, args.trial), TASK))
-    image = world.render(["left"])["left"]
-    target = render_truth(world, "left", scene_state(world))
+    renderer = SceneRenderer(world.truth)
+    matcher = make_matcher(args.backend, truth=world.truth)
+    world.truth.reset_scene(trial_rng(0, args.trial), TASK)
+    obs = world.observe()
+    image = obs.images["left"]
+    target = renderer.render(world.truth.scene_at(obs.frame_id), "left")
     for d in summaries:
-        source = render_truth(demo_world, "left", d.sim_state)
+        source = renderer.render(world.truth.scene_at(d.origin("first")), "left")
         kp = d.keypoints["left"]
         uv, vis, _ = map_pixels(source, target, kp)
-        got = matcher.match(View(d.images["left"], "left", d.calibration["left"]), kp,
-                            View(image, "left", world.calibration("left")))
+        got = matcher.match(View(d.images["left"], "left", d.calibration["left"], d.origin("first")), kp,
+                            View.of(obs, "left"))
         ij = np.clip(np.round(got.pixels).astype(int), 0, [image.shape[1] - 1, image.shape[0] - 1])
         print(json.dumps({"demo": d.episode, "truth": uv.round(1).tolist(), "visible": vis.tolist(),
                           "matched": got.pixels.round(1).tolist(),

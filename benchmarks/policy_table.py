@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tether.evaluation import evaluate_policy, latency_split
 from tether.sim.demos import ensure_demos
+from tether.sim.evaluation import evaluate_policy, latency_split
 from tether.sim.tasks import TASK_NAMES, get_task
 
 VARIANT_COLUMNS = [("pineapple-table-bowl", v) for v in ("apple", "strawberry", "basket", "cup")]

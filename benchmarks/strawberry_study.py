@@ -3,6 +3,9 @@
     python benchmarks/strawberry_study.py --demos runs/demos --out benchmarks/results/strawberry \
         [--trials 5] [--variant strawberry] [--correspondence oracle]
 
+(The ``truth`` backend of the first study is now the oracle itself: it lifts each view from its
+own objects.)
+
 For each seeded trial (the same scenes as ``tether eval``) it plans with the given backend, then
 reports the planned grasp (the first gripper-closing waypoint) against the fruit's true centre and
 size, executes the plan, and logs at the grasp: TCP height, finger opening, whether both fingers
@@ -19,11 +22,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from tether.evaluation import PolicyRunner, make_matcher, trial_rng
-from tether.policy import NoFeasibleDemoError, PolicyConfig
+from tether.correspondence.registry import make_matcher
+from tether.geometry import project
+from tether.policies import NoFeasibleDemoError, PolicyConfig, make_policy
 from tether.sim.config import load_config
-from tether.sim.layout import sample_layout
-from tether.sim.tasks import evaluate as evaluate_task
+from tether.sim.evaluation import task_spec, trial_rng
 from tether.sim.world import SimWorld
 from tether.summary import load_summaries
 
@@ -40,23 +43,17 @@ def study(demos: Path, out: Path, trials: int, variant: str, backend: str, seed:
     cfg = load_config()
     world = SimWorld(cfg, variant=variant)
     summaries = load_summaries(demos, TASK, limit=10)
-    if backend == "truth":  # the oracle's mapping, each scene lifted in a world of its own objects
-        from tether.sim.correspondence_truth import TruthMatcher
-
-        matcher = TruthMatcher(world)
-    else:
-        matcher = make_matcher(backend, world)
-    runner = PolicyRunner("tether", summaries, world, matcher, PolicyConfig.for_scene(cfg, TASK))
+    matcher = make_matcher(backend, truth=world.truth)
+    runner = make_policy("tether", summaries, matcher=matcher,
+                         config=PolicyConfig.for_world(world, task_spec(TASK)))
     fruit = cfg.objects[world.fruit]
     rows, sheets = [], []
-    from tether.geometry import project
-
     for trial in range(trials):
-        world.reset(sample_layout(world, trial_rng(seed, trial), TASK))
-        start = world.object_poses()
-        f0 = start[world.fruit].position
+        world.truth.reset_scene(trial_rng(seed, trial), TASK)
+        obs = world.observe()
+        f0 = world.truth.object_poses()[world.fruit].position
         try:
-            plan = runner.plan()
+            plan = runner.plan(obs)
         except NoFeasibleDemoError as exc:
             rows.append({"trial": trial, "infeasible": str(exc)})
             continue
@@ -68,6 +65,7 @@ def study(demos: Path, out: Path, trials: int, variant: str, backend: str, seed:
                "planned_grasp": grasp.tolist(),
                "grasp_minus_centre_cm": ((grasp - f0 - [0, 0, fruit.height / 2]) * 100).round(2).tolist()}
         touch, width, tcp_z, fruit_top, shot = [], [], [], [], None
+        world.relight()
         for i, act in enumerate(a):
             world.step(act)
             if i >= close:
@@ -80,7 +78,8 @@ def study(demos: Path, out: Path, trials: int, variant: str, backend: str, seed:
                 img = world.render(["left"])["left"]
                 uv, _ = project(world.calibration("left"), world.tcp_pose()[0][None])
                 shot = _crop(img, uv[0])
-        ok, reason = evaluate_task(world, TASK, start)
+        outcome = world.truth.evaluate(TASK, obs.frame_id)
+        ok, reason = outcome.success, outcome.reason
         k = min(6, len(touch) - 1)
         row.update({"success": ok, "reason": reason,
                     "tcp_z_at_close_cm": round(tcp_z[k] * 100, 2),

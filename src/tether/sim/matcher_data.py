@@ -54,8 +54,9 @@ def render_world(index: int, cfg: RenderConfig) -> dict[str, NDArray]:
                     break
                 except Exception:  # a layout the sampler cannot fit (a big container): draw again
                     continue
-            imgs = world.render(cams)
-            truths = [render_truth(world, c) for c in cams]
+            world.relight()  # the room's light drifts between episodes, as in the default scene
+            imgs = world.render(cams)  # with the cameras' read noise and gain flicker
+            truths = [render_truth(world.truth, c) for c in cams]
             rgb.append([imgs[c] for c in cams])
             depth.append([t.depth.astype(np.float16) for t in truths])
             labels.append([t.labels for t in truths])

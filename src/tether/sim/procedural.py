@@ -169,4 +169,5 @@ def procedural_world(seed: int, base: SceneConfig | None = None, *,
                       container=cfg0.container)
     else:
         shapes.append(cont)
-    return SimWorld(cfg, mjcf=procedural_mjcf(cfg, shapes, seed), cameras=cfg.static_cameras)
+    # the base scene's camera noise and light drift apply, seeded per world
+    return SimWorld(cfg, mjcf=procedural_mjcf(cfg, shapes, seed), cameras=cfg.static_cameras, noise_seed=seed)

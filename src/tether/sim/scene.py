@@ -16,6 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from tether import rotations
 from tether.geometry import look_at
 from tether.sim import robot
 from tether.sim.config import CameraConfig, ObjectConfig, SceneConfig
@@ -142,28 +143,13 @@ def _container_collision(obj: ObjectConfig, cls: str) -> str:
         c = np.array([np.cos(a), np.sin(a), 0.0])
         pos = c * (r_mid - WALL_THICKNESS / 2) + np.array([0, 0, h / 2])
         # rotate about z by a, then about the local y by tilt (lean outward)
-        quat = _quat_mul(_quat_axis([0, 0, 1], a), _quat_axis([0, 1, 0], tilt))
+        quat = rotations.quat_multiply(rotations.axis_angle_quat([0, 0, 1], a),
+                                       rotations.axis_angle_quat([0, 1, 0], tilt))
         geoms.append(
             f'<geom class="{cls}" type="box" size="{WALL_THICKNESS / 2:.5g} {half_w:.5g} '
             f'{slant / 2:.5g}" pos="{_f(pos)}" quat="{_f(quat)}"/>'
         )
     return "\n".join(geoms)
-
-
-def _quat_axis(axis, angle: float) -> np.ndarray:
-    axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    return np.r_[np.cos(angle / 2), np.sin(angle / 2) * axis]
-
-
-def _quat_mul(a, b) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])
 
 
 def object_body(obj: ObjectConfig, seed: int) -> tuple[str, str]:
