@@ -1,15 +1,17 @@
 """Train the ``dense`` matcher in the simulated world, from procedural fruits and containers.
 
-    python benchmarks/train_matcher.py [--out runs/matcher] [--steps 1500] [--seed 0]
+    python benchmarks/train_matcher.py [--out runs/matcher] [--steps 2000] [--seed 0]
         [--weights src/tether/correspondence/weights/dense.pt]
 
 1. Renders procedural worlds (``tether.sim.matcher_data``; the evaluation variants apple,
-   strawberry, basket and cup are held out), skipping worlds already on disk.
+   strawberry, basket and cup are held out) with the default scene's camera noise and light
+   drift, as the matcher sees the world when it is used, skipping worlds already on disk.
 2. Trains :class:`~tether.correspondence.dense_net.DenseDescriptorNet` with a pixel-level
    contrastive loss: a source pixel's descriptor must be nearer to the descriptor at its true
    target location (from the simulator, see ``tether.sim.correspondence_truth``) than to every
    target cell more than one cell away. Pairs are the same object moved and turned, or two
-   instances of a category mapped by relative position on the object.
+   instances of a category mapped by relative position on the object; most pairs
+   (``--container-fraction``) centre on the container, the harder transfer (bowl -> basket, cup).
 3. Writes the weights (float16) where the package loads them, and the log beside them.
 
 Seeded and resumable: a checkpoint is written every ``--checkpoint-every`` steps and a killed run
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -36,9 +39,11 @@ from tether.sim.matcher_data import RenderConfig, RenderSet, render_all
 
 
 def _jitter(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Mild photometric change (gain, offset, per-channel tint)."""
+    """Mild photometric change (gain, offset, per-channel tint) and a little extra sensor noise,
+    on top of the renders' own camera noise and light drift."""
     x = img.astype(np.float32) * rng.uniform(0.8, 1.2) + rng.uniform(-15, 15)
     x *= rng.uniform(0.92, 1.08, 3)[None, None, :]
+    x += rng.standard_normal(x.shape).astype(np.float32) * rng.uniform(0.0, 2.0)
     return np.clip(x, 0, 255).astype(np.uint8)
 
 
@@ -55,13 +60,17 @@ def _crop_origin(labels: np.ndarray, role_label: int, size: int, rng: np.random.
 
 
 def make_batch(data: RenderSet, rng: np.random.Generator, pairs: int, crop: int, queries: int,
-               cross_fraction: float) -> tuple[torch.Tensor, list[tuple[np.ndarray, np.ndarray]]]:
-    """Crops (2*pairs, 3, crop, crop) and per pair (source, target) query points in crop pixels."""
+               cross_fraction: float, container_fraction: float = 0.5
+               ) -> tuple[torch.Tensor, list[tuple[np.ndarray, np.ndarray]]]:
+    """Crops (2*pairs, 3, crop, crop) and per pair (source, target) query points in crop pixels.
+
+    Each pair's crops centre on the fruit or (``container_fraction`` of pairs) the container.
+    """
     imgs, pts = [], []
     while len(pts) < pairs:
         src, tgt = data.sample_pair(rng, cross_fraction)
         ts, tt = data.truth(*src), data.truth(*tgt)
-        role = int(rng.integers(2))
+        role = int(rng.random() < container_fraction)
         ls = next(i for i, f in enumerate(ts.objects) if f.role == ("fruit", "container")[role])
         lt = next(i for i, f in enumerate(tt.objects) if f.role == ("fruit", "container")[role])
         os_, ot = _crop_origin(ts.labels, ls, crop, rng), _crop_origin(tt.labels, lt, crop, rng)
@@ -132,13 +141,15 @@ def main() -> None:
     ap.add_argument("--weights", type=Path, default=Path("src/tether/correspondence/weights") / WEIGHTS_FILE)
     ap.add_argument("--log", type=Path, default=Path("benchmarks/results/correspondence/train_log.jsonl"))
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--worlds", type=int, default=120)
+    ap.add_argument("--worlds", type=int, default=140)
     ap.add_argument("--layouts", type=int, default=4)
-    ap.add_argument("--steps", type=int, default=1500)
+    ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--pairs", type=int, default=4)
     ap.add_argument("--crop", type=int, default=96, help="half-size crop side (multiple of 16)")
     ap.add_argument("--queries", type=int, default=96)
     ap.add_argument("--cross-fraction", type=float, default=0.5)
+    ap.add_argument("--container-fraction", type=float, default=0.6,
+                    help="pairs whose crops centre on the container (the harder transfer)")
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--temperature", type=float, default=0.05)
     ap.add_argument("--checkpoint-every", type=int, default=25)
@@ -149,31 +160,35 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     rcfg = RenderConfig(worlds=args.worlds, layouts=args.layouts, seed=args.seed)
+    t_render, cpu_render = time.perf_counter(), time.process_time()
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                   TimeElapsedColumn(), TimeRemainingColumn()) as bar:
         t = bar.add_task("render worlds", total=rcfg.worlds)
         paths = render_all(args.out / "renders", rcfg, progress=lambda i: bar.update(t, completed=i + 1))
+    render_s, render_cpu_s = time.perf_counter() - t_render, time.process_time() - cpu_render
     data = RenderSet(paths)
     net = DenseDescriptorNet()
     opt = torch.optim.Adam(net.parameters(), lr=args.lr)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=args.steps, pct_start=0.05)
     ckpt = args.out / "checkpoint.pt"
-    start, elapsed = 0, 0.0
+    start, elapsed, cpu = 0, 0.0, 0.0
     if ckpt.exists():
         state = torch.load(ckpt, map_location="cpu", weights_only=False)
         if state["args"] == {k: v for k, v in vars(args).items() if k not in ("threads",)}:
             net.load_state_dict(state["net"])
             opt.load_state_dict(state["opt"])
             sched.load_state_dict(state["sched"])
-            start, elapsed = state["step"], state["elapsed"]
+            start, elapsed, cpu = state["step"], state["elapsed"], state.get("cpu", 0.0)
             print(f"resuming from step {start}", flush=True)
         else:
             print("checkpoint was made with other arguments: starting over", flush=True)
     args.log.parent.mkdir(parents=True, exist_ok=True)
-    if start == 0:
-        args.log.write_text("")
+    if start == 0:  # the renders' time (0 when they were all on disk already), then one line per checkpoint
+        args.log.write_text(json.dumps({"render_worlds": args.worlds, "render_wall_s": round(render_s, 1),
+                                        "render_cpu_s": round(render_cpu_s, 1),
+                                        "load_average": [round(x, 1) for x in os.getloadavg()]}) + "\n")
     net.train()
-    t_last = time.perf_counter()
+    t_last, c_last = time.perf_counter(), time.process_time()
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                   TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TimeRemainingColumn()) as bar:
         t = bar.add_task("train", total=args.steps, completed=start, info="")
@@ -181,7 +196,8 @@ def main() -> None:
         for step in range(start, args.steps):
             rng = np.random.default_rng([args.seed, step])
             torch.manual_seed(args.seed * 1_000_003 + step)
-            x, pts = make_batch(data, rng, args.pairs, args.crop, args.queries, args.cross_fraction)
+            x, pts = make_batch(data, rng, args.pairs, args.crop, args.queries, args.cross_fraction,
+                                args.container_fraction)
             feats = net(x)
             loss, acc = contrastive_loss(feats, pts, args.crop, args.temperature, 1.0)
             opt.zero_grad()
@@ -193,23 +209,29 @@ def main() -> None:
             info = f"loss {np.mean(run_loss[-50:]):.3f} acc {np.mean(run_acc[-50:]):.2f}"
             bar.update(t, completed=step + 1, info=info)
             if (step + 1) % args.checkpoint_every == 0 or step + 1 == args.steps:
-                now = time.perf_counter()
+                now, cnow = time.perf_counter(), time.process_time()
                 elapsed += now - t_last
-                t_last = now
+                cpu += cnow - c_last
+                t_last, c_last = now, cnow
                 with args.log.open("a") as f:
                     f.write(json.dumps({"step": step + 1, "loss": float(np.mean(run_loss)),
                                         "acc_1.5cells": float(np.mean(run_acc)),
-                                        "lr": sched.get_last_lr()[0], "elapsed_s": round(elapsed, 1)}) + "\n")
+                                        "lr": sched.get_last_lr()[0], "elapsed_s": round(elapsed, 1),
+                                        "cpu_s": round(cpu, 1),
+                                        "load_average": round(os.getloadavg()[0], 1)}) + "\n")
                 run_loss, run_acc = [], []
                 saved = {k: v for k, v in vars(args).items() if k not in ("threads",)}
-                torch.save({"net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
-                            "step": step + 1, "elapsed": elapsed, "args": saved}, ckpt.with_suffix(".tmp"))
+                blob = {"net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
+                        "step": step + 1, "elapsed": elapsed, "cpu": cpu, "args": saved}
+                torch.save(blob, ckpt.with_suffix(".tmp"))
                 ckpt.with_suffix(".tmp").replace(ckpt)
     args.weights.parent.mkdir(parents=True, exist_ok=True)
     meta = {"dim": net.dim, "widths": list(net.widths), "steps": args.steps, "seed": args.seed,
             "worlds": args.worlds, "layouts": args.layouts,
             "held_out": ["apple", "strawberry", "basket", "cup"],
-            "train_seconds": round(elapsed, 1)}
+            "container_fraction": args.container_fraction,
+            "camera_noise": "default scene (read noise, gain flicker, light drift)",
+            "train_seconds": round(elapsed, 1), "train_cpu_seconds": round(cpu, 1)}
     torch.save({"state": {k: v.half() for k, v in net.state_dict().items()}, "meta": meta}, args.weights)
     print(f"wrote {args.weights} ({args.weights.stat().st_size / 1e6:.1f} MB) after {elapsed / 60:.1f} min")
 

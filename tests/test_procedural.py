@@ -61,3 +61,26 @@ def test_procedural_world_renders_and_default_scene_is_unchanged():
     assert d.fruit == "pineapple" and d.container == "bowl"
     assert d.model.nmesh == build_mjcf(load_config()).count("<mesh ")
     d.close()
+
+
+def test_containers_span_bowls_and_cups_and_some_things_are_grey():
+    held = held_out_objects()
+    rng = np.random.default_rng(1)
+    cs = [sample_container(rng, f"c{i}", held).config for i in range(120)]
+    tall = [c for c in cs if c.height > 1.2 * c.radius]  # cup-like: taller than wide-ish
+    wide = [c for c in cs if c.radius > c.height]
+    assert len(tall) > 20 and len(wide) > 40
+    grey = [c for c in cs if max(c.color) - min(c.color) < 0.15 * max(c.color)]
+    assert 5 < len(grey) < 60
+
+
+def test_procedural_worlds_have_the_default_camera_noise():
+    w = procedural_world(2)
+    try:
+        base = load_config()
+        assert w.config.cameras["left"].read_noise == base.cameras["left"].read_noise > 0
+        assert w.config.lighting == base.lighting
+        a, b = w.render(["left"])["left"], w.render(["left"])["left"]
+        assert np.abs(a.astype(int) - b).max() > 0  # two frames of one scene are never identical
+    finally:
+        w.close()

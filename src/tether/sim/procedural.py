@@ -3,8 +3,9 @@
 Each object is an :class:`~tether.sim.config.ObjectConfig` of a built-in kind (``round_fruit``
 or ``bowl``, which give it collision geometry and physics) whose *visual* mesh is replaced by a
 random lathe profile: egg, pear, squat or tall fruits, optionally with a stem or a leafy crown;
-containers with straight, flared or rounded walls, sometimes faceted. Size, colour and texture
-(blotchy noise, checks, flat) are random too. The scene's evaluation variants (apple, strawberry,
+containers with straight, flared or rounded walls, wide and low (bowls) or narrow and tall (cups),
+sometimes faceted. Size, colour (one in five nearly grey) and texture (blotchy noise, checks,
+flat) are random too. The scene's evaluation variants (apple, strawberry,
 basket, cup) are held out: they are never built here, and a sample that comes close to one of
 them (size and colour) is drawn again, so a matcher trained on these worlds has never seen them.
 
@@ -40,7 +41,10 @@ class ProceduralShape:
 
 
 def _color(rng: np.random.Generator) -> tuple[float, float, float]:
-    h, s, v = rng.uniform(0, 1), rng.uniform(0.25, 1.0), rng.uniform(0.3, 1.0)
+    """Any hue; one in five nearly grey (white, grey, black things exist too)."""
+    grey = rng.random() < 0.2
+    h, s = rng.uniform(0, 1), rng.uniform(0.0, 0.15) if grey else rng.uniform(0.25, 1.0)
+    v = rng.uniform(0.3, 1.0)
     return tuple(float(c) for c in colorsys.hsv_to_rgb(h, s, v))  # type: ignore[return-value]
 
 
@@ -94,11 +98,20 @@ def sample_fruit(rng: np.random.Generator, name: str, held_out: list[ObjectConfi
                            crown, bool(rng.random() < 0.4) and crown == 0)
 
 
+CUP_FRACTION = 0.35  # containers drawn narrow and tall (cups, jars) rather than wide and low
+
+
 def sample_container(rng: np.random.Generator, name: str, held_out: list[ObjectConfig]) -> ProceduralShape:
+    """A bowl-like (wide, low, often flared) or, one in three, a cup-like (narrow, tall) container."""
     while True:
-        r = rng.uniform(0.045, 0.105)
-        rb = r * rng.uniform(0.55, 1.0)
-        h = rng.uniform(0.035, 0.10)
+        if rng.random() < CUP_FRACTION:
+            r = rng.uniform(0.035, 0.06)
+            rb = r * rng.uniform(0.7, 1.0)
+            h = rng.uniform(0.06, 0.12)
+        else:
+            r = rng.uniform(0.045, 0.11)
+            rb = r * rng.uniform(0.55, 1.0)
+            h = rng.uniform(0.03, 0.10)
         cfg = ObjectConfig(name=name, kind="bowl", role="container", radius=r, height=h, mass=0.15,
                            color=_color(rng), texture=str(rng.choice(TEXTURE_CHOICES)), bottom_radius=rb)
         if not any(_close_to(cfg, o) for o in held_out):
