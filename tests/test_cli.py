@@ -68,3 +68,11 @@ def test_clear_errors(tmp_path):
     assert r.exit_code == 2 and "not valid TOML" in _text(r)
     r = runner.invoke(app, ["play", "report", str(tmp_path)])
     assert r.exit_code == 2 and "no committed play attempts" in _text(r)
+
+
+@pytest.mark.parametrize("command", [["eval", "--task", "pineapple-table-bowl", "--demos", "x"],
+                                     ["demos", "record", "--task", "pineapple-table-bowl", "--num", "1",
+                                      "--out", "x"], ["quickstart"], ["play", "--out", "x"]])
+def test_workers_must_be_at_least_one(command):
+    r = runner.invoke(app, [*command, "--workers", "0"])
+    assert r.exit_code == 2 and "--workers" in _text(r)

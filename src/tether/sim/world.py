@@ -358,7 +358,7 @@ class SimWorld:
     def render(self, cameras: list[str] | None = None) -> dict[str, NDArray[np.uint8]]:
         """What the cameras see: the render, with each camera's read noise and gain flicker."""
         out = {}
-        for cam in cameras or self.camera_names:
+        for cam in self.camera_names if cameras is None else cameras:
             r = self._renderer(cam)
             r.update_scene(self.data, camera=cam)
             out[cam] = self._sensor(cam, r.render())
@@ -374,6 +374,13 @@ class SimWorld:
         if c.read_noise > 0:
             f += rng.standard_normal(img.shape, dtype=np.float32) * np.float32(c.read_noise)
         return np.clip(f + 0.5, 0, 255).astype(np.uint8)
+
+    def seed_noise(self, seed: int | Sequence[int]) -> None:
+        """Restart the camera noise and the light's drift from ``seed``, lights included: an
+        episode seeded so looks the same whatever this world rendered before (trials and demos on
+        any Ray worker give the sequential run's)."""
+        self._camera_rng = np.random.default_rng(seed)
+        self.relight()
 
     def relight(self) -> None:
         """A small random drift of the room's lights (``[lighting]``): brightness and direction."""
@@ -393,6 +400,7 @@ class SimWorld:
         k = 1.0 + li.intensity_jitter * float(np.clip(rng.standard_normal(), -3, 3))
         m.vis.headlight.ambient[:] = ambient * k
         m.vis.headlight.diffuse[:] = head * k
+        mujoco.mj_camlight(m, self.data)  # the lights' world directions, for the very next render
 
     def render_depth(self, cam: str) -> NDArray[np.float32]:
         r = self._renderer(cam)
