@@ -1,4 +1,5 @@
-"""The ``dense`` matcher: bundled weights, the network's shapes, the shared search, the cache."""
+"""The ``dense`` matcher: bundled weights, the network's shapes, the shared search, the cache, and
+the shipped weights on two rendered views of the default scene, scored against the simulator's truth."""
 
 from __future__ import annotations
 
@@ -12,6 +13,9 @@ from tether.correspondence.dense import DenseMatcher, bundled_weights  # noqa: E
 from tether.correspondence.dense_net import DenseDescriptorNet  # noqa: E402
 from tether.correspondence.feature_cache import FeatureCache  # noqa: E402
 from tether.correspondence.registry import make_matcher  # noqa: E402
+from tether.sim.correspondence_truth import map_pixels, render_truth  # noqa: E402
+from tether.sim.layout import sample_layout  # noqa: E402
+from tether.sim.world import SimWorld  # noqa: E402
 
 
 def _scene(shift: tuple[int, int] = (0, 0)) -> np.ndarray:
@@ -79,3 +83,37 @@ def test_bad_weights_file_is_a_clear_error(tmp_path):
     torch.save({"nope": 1}, bad)
     with pytest.raises(ValueError, match="not a dense-matcher weights file"):
         DenseMatcher(weights=bad)
+
+
+@pytest.fixture(scope="module")
+def rendered_pair():
+    """Two layouts of pineapple-table-bowl seen by the left camera (640x480, with its noise), and
+    the truth of each (depth and object labels)."""
+    world = SimWorld(cameras=["left"])
+    out = []
+    try:
+        for seed in (1, 2):
+            world.reset(sample_layout(world, np.random.default_rng(seed), "pineapple-table-bowl"))
+            view = View(world.render(["left"])["left"], "left", calibration=world.calibration("left"))
+            out.append((view, render_truth(world.truth, "left")))
+    finally:
+        world.close()
+    return out
+
+
+@pytest.mark.parametrize("role", ["fruit", "container"])
+def test_shipped_weights_follow_a_moved_object_in_rendered_views(rendered_pair, role):
+    (src, ra), (tgt, rb) = rendered_pair
+    label = next(i for i, f in enumerate(ra.objects) if f.role == role)
+    ys, xs = np.nonzero(ra.labels == label)
+    pick = np.random.default_rng(0).choice(len(xs), 30, replace=False)
+    px = np.c_[xs[pick], ys[pick]].astype(float)
+    truth_uv, visible, _ = map_pixels(ra, rb, px)
+    assert visible.sum() >= 25
+    r = make_matcher("dense").match(src, px, tgt)
+    assert r.pixels.shape == (30, 2) and np.isfinite(r.pixels).all()
+    err = np.linalg.norm(r.pixels - truth_uv, axis=1)[visible]
+    assert np.median(err) < 4.0, f"median error {np.median(err):.1f} px"
+    target = next(i for i, f in enumerate(rb.objects) if f.role == role)
+    ij = np.round(r.pixels).astype(int).clip(0, [rb.labels.shape[1] - 1, rb.labels.shape[0] - 1])
+    assert (rb.labels[ij[:, 1], ij[:, 0]] == target).mean() >= 0.7
