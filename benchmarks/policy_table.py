@@ -146,8 +146,7 @@ def run(args: argparse.Namespace, pool: SimWorkers | None) -> None:
                      "ci95": wilson(res.successes, res.trials), "seed": args.seed,
                      "wall_s": time.perf_counter() - t0,
                      "failures": [r.reason for r in res.results if not r.success],
-                     "trials_log": [{"trial": r.trial, "success": r.success, "reason": r.reason,
-                                     "source": r.source, "decision_s": r.decision_s} for r in res.results]}
+                     "trials_log": res.to_dict()["results"]}
             if policy == "pose-oracle":
                 entry["correspondence"] = "none"
             results.append(entry)

@@ -1,14 +1,20 @@
 """The simulator's ground truth as a matcher: where the surface point under each pixel went.
 
 Privileged: it takes the world's truth handle and looks up the scene behind each view by the
-view's ``origin`` (a live observation, or a recorded episode's first/last frame). For each source
-pixel the oracle re-renders the source scene's depth and segmentation, lifts the
-pixel to the 3-D surface point it shows, moves that point with the body it lies on (objects move
-rigidly between the two scenes; the table, shelf and robot do not), projects it into the target
-camera, and checks the target depth there: a point hidden behind something gets confidence 0.
-Objects are paired by role (fruit, container), so a pineapple demo maps onto an apple scene; when
-the two differ in size, points keep their place relative to the object (the same spot a perfect
-semantic matcher would pick: the middle of a small strawberry, not a point in the air above it).
+view's ``origin`` (a live observation, or a recorded episode's first/last frame). Each scene is
+re-rendered (depth and segmentation, robot at home) in a world that holds *its own* objects, each
+source pixel is lifted to the 3-D surface point it shows, moved with the body it lies on (objects
+move rigidly between the two scenes; the table, shelf and robot do not), projected into the
+target camera, and checked against the target depth there: a point hidden behind something gets
+confidence 0. Objects are paired by role (fruit, container), so a pineapple demo maps onto an
+apple scene; when the two differ in size, points keep their place relative to the object (the
+same spot a perfect semantic matcher would pick: the middle of a small strawberry, not a point
+in the air above it). The definition lives in :mod:`tether.sim.correspondence_truth`, which the
+correspondence benchmark and the ``dense`` matcher's training pairs share.
+
+Lifting a demo from its own objects matters: posing a strawberry where the demo's pineapple stood
+and lifting the demo's pixels from it let every grasp pixel above the strawberry's top fall
+through to the table and stay put, so the oracle never moved the grasp (strawberry 0/5).
 
 Rotationally symmetric objects (fruit, bowl, cup: any turn about their axis; basket and boxes:
 quarter turns) have no "same point" after a turn, and a camera sees the same spot again. The
@@ -24,27 +30,8 @@ from numpy.typing import NDArray
 
 from tether.correspondence.base import MatchResult, View, check_pixels, inside
 from tether.errors import SimError
-from tether.geometry import CameraCalibration, project
-from tether.rotations import quat_to_matrix, rot_z, yaw_of_matrix
-from tether.sim import robot
-from tether.sim.truth import SceneRecord, SimTruth
-
-SYMMETRY_ORDER = {"pineapple": 0, "round_fruit": 0, "bowl": 0, "cup": 0, "basket": 4, "box": 4,
-                  "pod": 0}  # challenge bodies go by name (the pod is a cylinder; the rest turn little)
-
-
-def symmetric_target_rotation(Rs: NDArray[np.float64], Rt: NDArray[np.float64], order: int
-                              ) -> NDArray[np.float64]:
-    """The target orientation closest to the source's that the symmetry makes equivalent to Rt.
-
-    ``order`` 0 means any turn about the body z axis is a symmetry; n > 0 means turns by 2π/n.
-    """
-    # body-frame turn about z that takes Rt's heading back towards Rs's
-    dyaw = yaw_of_matrix(Rs) - yaw_of_matrix(Rt)
-    if order > 0:
-        step = 2 * np.pi / order
-        dyaw = step * np.round(dyaw / step)
-    return Rt @ rot_z(dyaw)
+from tether.sim.correspondence_truth import SceneRenderer, map_pixels
+from tether.sim.truth import SimTruth
 
 
 class OracleMatcher:
@@ -59,38 +46,7 @@ class OracleMatcher:
         self.truth = truth
         self.world = truth.world
         self.occlusion_tolerance = occlusion_tolerance
-
-    def _objects_for_world(self, state: SceneRecord) -> dict[str, dict[str, list[float]]]:
-        """Rename a state's objects to this world's objects by role."""
-        objs = dict(state.objects)
-        roles = state.roles or {}
-        out = {}
-        for role, mine in (("fruit", self.world.fruit), ("container", self.world.container)):
-            theirs = roles.get(role, mine)
-            if theirs in objs:
-                out[mine] = objs.pop(theirs)
-        out.update({k: v for k, v in objs.items() if k in self.world.object_names})
-        return out
-
-    def _size_ratios(self, state: SceneRecord) -> dict[str, NDArray[np.float64]]:
-        """Per world object, (radius, radius, height) of it over the source scene's object."""
-        cfg = self.world.config.objects
-        roles = state.roles or {}
-        out = {}
-        for role, mine in (("fruit", self.world.fruit), ("container", self.world.container)):
-            theirs = roles.get(role, mine)
-            if theirs != mine and theirs in cfg:
-                a, b = cfg[mine], cfg[theirs]
-                out[mine] = np.array([a.radius / b.radius, a.radius / b.radius, a.height / b.height])
-        return out
-
-    def _render(self, state: SceneRecord, cam: str) -> tuple[NDArray, NDArray]:
-        w = self.world
-        qpos = w.data.qpos
-        qpos[w._arm_qadr] = robot.HOME_QPOS  # initial observations show the robot at home
-        qpos[w._finger_qadr] = robot.FINGER_OPEN
-        w.pose_objects(self._objects_for_world(state))
-        return self.truth.render_depth(cam), self.truth.render_segmentation(cam)
+        self.scenes = SceneRenderer(truth)
 
     def match(self, source: View, pixels: NDArray[np.float64], target: View) -> MatchResult:
         px = check_pixels(pixels, source)
@@ -109,45 +65,7 @@ class OracleMatcher:
                     f"oracle matcher: view {v.camera!r} was taken from another camera pose than this "
                     "world's (were the demos recorded with a different scene config?)"
                 )
-        src_state, tgt_state = states
-        saved = w.get_state()
-        try:
-            depth_s, seg_s = self._render(src_state, source.camera)
-            src_objs = self._objects_for_world(src_state)
-            cal_s: CameraCalibration = source.calibration
-            h, wd = depth_s.shape
-            ui = np.clip(np.round(px[:, 0]).astype(int), 0, wd - 1)
-            vi = np.clip(np.round(px[:, 1]).astype(int), 0, h - 1)
-            z = depth_s[vi, ui].astype(float)
-            rays = np.c_[px, np.ones(len(px))] @ np.linalg.inv(cal_s.K).T
-            X = (rays * z[:, None]) @ cal_s.world_from_camera[:3, :3].T + cal_s.world_from_camera[:3, 3]
-            geoms = seg_s[vi, ui]
-            depth_t, _ = self._render(tgt_state, target.camera)
-            tgt_objs = self._objects_for_world(tgt_state)
-        finally:
-            w.set_state(saved)
-        scales = self._size_ratios(src_state)
-        moved = X.copy()
-        for k, g in enumerate(geoms):
-            if g < 0:
-                continue
-            # a part of an articulated object (a cabinet's door) moves with its root body; both
-            # scenes start with the joints as they were reset (a closed door)
-            body = w.model.body(w.model.body_rootid[w.model.geom_bodyid[g]]).name
-            if body in src_objs and body in tgt_objs:
-                ps, Rs = np.asarray(src_objs[body]["position"]), quat_to_matrix(src_objs[body]["quat"])
-                pt, Rt = np.asarray(tgt_objs[body]["position"]), quat_to_matrix(tgt_objs[body]["quat"])
-                kind = w.config.objects[body].kind if body in w.config.objects else body
-                order = SYMMETRY_ORDER.get(kind, 1)
-                if order != 1:
-                    Rt = symmetric_target_rotation(Rs, Rt, order)
-                moved[k] = Rt @ (scales.get(body, np.ones(3)) * (Rs.T @ (X[k] - ps))) + pt
-        uv, zt = project(target.calibration, moved)
-        ok = inside(uv, target) & (zt > 0) & (geoms >= 0)
-        conf = np.zeros(len(px))
-        ht, wt = depth_t.shape
-        for k in np.flatnonzero(ok):
-            u, v = int(round(uv[k, 0])), int(round(uv[k, 1]))
-            seen = float(depth_t[min(v, ht - 1), min(u, wt - 1)])
-            conf[k] = 1.0 if seen > zt[k] - self.occlusion_tolerance else 0.0
-        return MatchResult(uv, conf)
+        src = self.scenes.render(states[0], source.camera)
+        tgt = self.scenes.render(states[1], target.camera)
+        uv, visible, _ = map_pixels(src, tgt, px, occlusion_tolerance=self.occlusion_tolerance)
+        return MatchResult(uv, (visible & inside(uv, target)).astype(float))

@@ -17,7 +17,7 @@ import numpy as np
 from tether.policies.base import Plan, PolicyConfig
 from tether.policies.pose_warp import IDENTITY, Transform, pose_oracle_targets, pose_warp, relative_transform
 from tether.rotations import quat_to_matrix
-from tether.sim.oracle import SYMMETRY_ORDER, symmetric_target_rotation
+from tether.sim.correspondence_truth import SYMMETRY_ORDER, symmetric_target_rotation
 from tether.sim.tasks import get_task
 from tether.sim.truth import SceneRecord, SimTruth
 from tether.summary import DemoSummary
