@@ -94,8 +94,11 @@ class DescriptorMap:
 
 
 def resolve_device(device: str | torch.device | None) -> torch.device:
-    """CPU unless CUDA is asked for and present (otherwise a warning explains the fallback)."""
-    dev = torch.device(device or "cpu")
+    """The GPU when there is one and nothing else was asked for; a CUDA request without one falls
+    back to the CPU with a warning."""
+    if device is None:
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    dev = torch.device(device)
     if dev.type == "cuda" and not torch.cuda.is_available():
         warnings.warn("CUDA was requested but is not available; using the CPU", stacklevel=3)
         return torch.device("cpu")

@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 from tether.learn.errors import LearnError
 
 ENCODERS = ("efficientnet-lite0", "cnn")
-DEFAULT_ENCODER = "efficientnet-lite0"  # chosen by success per CPU-hour (benchmarks/downstream.py)
+DEFAULT_ENCODER = "efficientnet-lite0"  # 5x cheaper per step than the CNN (benchmarks/results/downstream)
 
 
 @dataclass(frozen=True)
