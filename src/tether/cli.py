@@ -288,15 +288,16 @@ def play_cmd(
     out: Annotated[Path | None, typer.Option("--out", help="Play directory (resumed if it exists).")] = None,
     attempts: Annotated[int, typer.Option("--attempts")] = _PLAY.attempts,
     seed: Annotated[int, typer.Option("--seed")] = _PLAY.seed,
-    planner: Annotated[str, typer.Option("--planner", help="symbolic (privileged), gemini or openai")]
+    planner: Annotated[str, typer.Option("--planner", help="vision (the scene seen by both cameras), "
+                                         "gemini or openai (VLMs), symbolic (privileged, sim only)")]
     = _PLAY.planner,
     fallback_planner: Annotated[str | None, typer.Option(
         "--fallback-planner", help="Plans when the planner fails ('none': skip the attempt).")]
     = _PLAY.fallback_planner,
-    evaluator: Annotated[str, typer.Option("--evaluator", help="sim (privileged), correspondence, gemini "
-                                           "or openai")] = _PLAY.evaluator,
-    detector: Annotated[str, typer.Option("--detector", help="Intervention detector: sim (privileged)")]
-    = _PLAY.detector,
+    evaluator: Annotated[str, typer.Option("--evaluator", help="The judge: vision, correspondence, gemini "
+                                           "or openai (VLMs), sim (privileged, sim only)")] = _PLAY.evaluator,
+    detector: Annotated[str, typer.Option("--detector", help="Intervention detector: vision, none (a person "
+                                          "watches), sim (privileged, sim only)")] = _PLAY.detector,
     correspondence: Annotated[str, typer.Option("--correspondence")] = _PLAY.correspondence,
     demos: Annotated[Path | None, typer.Option("--demos", help="Demos of every task.")] = None,
     demos_per_task: Annotated[int, typer.Option("--demos-per-task")] = _PLAY.demos_per_task,
@@ -326,13 +327,15 @@ def play_cmd(
         "--train-every", help="Every N attempts retrain a Diffusion Policy per task on the successes so "
         "far, in the background (curve in the report).")] = None,
     train_steps: Annotated[int, typer.Option("--train-steps", help="Optimiser steps per retraining.")] = 2500,
-    config: ConfigOpt = None,
+    world: Annotated[str, typer.Option("--world", help="sim or franka (a real cell; --config is then "
+                                       "its cell file)")] = "sim",
+    config: robot_cli.WorldConfigOpt = None,
     workers: WorkersOpt = 1,
     address: AddressOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
 ) -> None:
     """Run autonomous play for ATTEMPTS attempts in total (a rerun with the same --out resumes,
-    with any number of --workers)."""
+    with any number of --workers in sim)."""
     if ctx.invoked_subcommand is not None:
         return
     if out is None:
@@ -346,6 +349,8 @@ def play_cmd(
         from tether.play.report import write_report
         from tether.sim.play import sim_play_loop
 
+        if world not in robot_cli.WORLDS:
+            raise TetherError(f"--world must be one of {', '.join(robot_cli.WORLDS)}, got {world!r}")
         vlm = {k: v for k, v in (("timeout_s", vlm_timeout), ("budget_s", vlm_budget),
                                  ("max_attempts", vlm_attempts), ("max_side", vlm_max_side),
                                  ("image_format", vlm_format)) if v is not None}
@@ -369,8 +374,14 @@ def play_cmd(
                 t.add_row(f"  {task}", str(v["successes"]), f"of {v['attempts']}", "", "")
             return t
 
-        loop = sim_play_loop(cfg, _load(config), allow_changed=allow_changed, log=lambda m: _say(m, "dim"),
-                             workers=workers, address=address)
+        shown: dict[str, Live] = {}
+        if world == "sim":
+            loop = sim_play_loop(cfg, _load(config), allow_changed=allow_changed,
+                                 log=lambda m: _say(m, "dim"), workers=workers, address=address)
+        else:
+            loop = robot_cli.franka_play(cfg, config, workers=workers, address=address,
+                                         allow_changed=allow_changed, log=lambda m: _say(m, "dim"),
+                                         live=lambda: shown.get("live"))
         trainer = None
         if train_every:
             from tether.learn.schedule import BackgroundTrainer, TrainEvery
@@ -385,6 +396,7 @@ def play_cmd(
                 trainer.on_attempt(stats.attempts, loop.success_counts)
 
         with Live(table(loop.stats), console=console, refresh_per_second=2) as live:
+            shown["live"] = live
             loop.on_attempt = on_attempt
             try:
                 stats = loop.run()

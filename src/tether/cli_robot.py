@@ -433,6 +433,35 @@ def calibrate_hand_eye_cmd(
         _fail(exc)
 
 
+# --- tether play --world franka ----------------------------------------------------------------
+
+
+def franka_play(cfg: Any, config: Path | None, *, workers: int, address: str | None, allow_changed: bool,
+                log: Callable[[str], None], live: Callable[[], Any]) -> Any:
+    """The play loop of ``tether play --world franka`` (``config`` is the cell file). The person is
+    asked through the terminal; ``live()`` is the live table to pause meanwhile, if one is up."""
+    from tether.robot.config import load_cell_config
+    from tether.robot.play import franka_play_loop
+
+    _check_world("franka", config)
+    if workers > 1 or address is not None:
+        raise TetherError("--workers/--address: a Franka cell is one world; play there runs in this process")
+
+    def ask(message: str) -> str:
+        shown = live()
+        if shown is not None:
+            shown.stop()
+        try:
+            console.print(message, markup=False, highlight=False, style="bold yellow")
+            return input()
+        finally:
+            if shown is not None:
+                shown.start()
+
+    return franka_play_loop(cfg, load_cell_config(config), ask=ask,  # type: ignore[arg-type]
+                            allow_changed=allow_changed, log=log)
+
+
 # --- tether demos teleop -----------------------------------------------------------------------
 
 

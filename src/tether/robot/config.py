@@ -1,5 +1,5 @@
 """The cell file: one TOML that says which robot, cameras, calibration, workspace, home pose, speed
-limits and task library make up a real robot cell.
+limits, task library and table layout make up a real robot cell.
 
 A bad file raises :class:`~tether.errors.ConfigError` whose message starts with the dotted path of
 the offending field (``robot.home: must be a list of 7 numbers``), as the scene config does.
@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from tether.errors import ConfigError
+from tether.perception.cell import CellLayout, Surface
 from tether.world import Workspace
 
 CAMERA_DRIVERS = ("realsense", "opencv")
@@ -103,6 +104,7 @@ class CellConfig:
     control_hz: int = 15
     task_library: Path | None = None
     sync_tolerance: float = 0.02  # s: frames of one observation must be this close in time
+    layout: CellLayout | None = None  # surfaces and reach, for play's vision components
     source: str = "<dict>"
 
 
@@ -170,6 +172,55 @@ def _path(v: Any, base: Path, what: str) -> Path:
         raise ConfigError(f"{what}: must be a file path, got {v!r}")
     p = Path(v).expanduser()
     return p if p.is_absolute() else base / p
+
+
+def _range(v: Any, path: str) -> tuple[float, float]:
+    lo, hi = _vec(v, 2, path)
+    if lo >= hi:
+        raise ConfigError(f"{path}: must be [low, high] with low < high, got {list(v)}")
+    return lo, hi
+
+
+def _parse_layout(d: dict[str, Any], workspace: Workspace) -> CellLayout:
+    """The ``[layout]`` section: the surfaces things stand on (the table first, lowest first) and
+    the box on the table the tasks still reach, all inside the workspace."""
+    p = "layout"
+    _unknown(d, {"surfaces", "reach_x", "reach_y", "container_floor"}, p)
+    raw = _req(d, "surfaces", p)
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError(f"{p}.surfaces: must be a non-empty list of tables ([[layout.surfaces]]), "
+                          f"the table first; got {raw!r}")
+    lo, hi = workspace.minimum, workspace.maximum
+    surfaces: list[Surface] = []
+    for i, s in enumerate(raw):
+        sp = f"{p}.surfaces[{i}]"
+        s = _table(s, sp)
+        _unknown(s, {"name", "z", "x", "y"}, sp)
+        name = _req(s, "name", sp)
+        if not isinstance(name, str) or not name:
+            raise ConfigError(f"{sp}.name: must be a location name such as 'table' or 'shelf', got {name!r}")
+        if i == 0 and name != "table":
+            raise ConfigError(f"{sp}.name: the first surface is the table and must be named 'table', "
+                              f"got {name!r}")
+        if any(o.name == name for o in surfaces):
+            raise ConfigError(f"{sp}.name: two surfaces are named {name!r}")
+        z = _num(_req(s, "z", sp), f"{sp}.z")
+        if not lo[2] <= z <= hi[2]:
+            raise ConfigError(f"{sp}.z: {z} m is outside the workspace's heights [{lo[2]}, {hi[2]}]")
+        if surfaces and z < surfaces[-1].z:
+            raise ConfigError(f"{sp}.z: surfaces are listed lowest first; {z} m is below "
+                              f"{surfaces[-1].name!r} at {surfaces[-1].z} m")
+        surfaces.append(Surface(name, z, _range(_req(s, "x", sp), f"{sp}.x"),
+                                _range(_req(s, "y", sp), f"{sp}.y")))
+    reach = []
+    for axis, key in enumerate(("reach_x", "reach_y")):
+        r = _range(_req(d, key, p), f"{p}.{key}")
+        if r[0] < lo[axis] or r[1] > hi[axis]:
+            raise ConfigError(f"{p}.{key}: {list(r)} reaches beyond the workspace "
+                              f"[{lo[axis]}, {hi[axis]}] (workspace.min/max[{axis}])")
+        reach.append(r)
+    floor = _num(d.get("container_floor", 0.01), f"{p}.container_floor", lo=0.0)
+    return CellLayout(tuple(surfaces), reach[0], reach[1], container_floor=floor)
 
 
 def _parse_gripper(d: dict[str, Any]) -> GripperConfig:
@@ -302,7 +353,9 @@ def parse_cell_config(data: dict[str, Any], source: str = "<dict>", base: Path |
     base = base or Path.cwd()
     data = _table(data, "<root>")
     _unknown(
-        data, {"robot", "gripper", "cameras", "calibration", "workspace", "limits", "control", "tasks"}, ""
+        data,
+        {"robot", "gripper", "cameras", "calibration", "workspace", "limits", "control", "tasks", "layout"},
+        "",
     )
     gripper = _parse_gripper(_table(data["gripper"], "gripper")) if "gripper" in data else GripperConfig()
     robot = _parse_robot(_table(_req(data, "robot", ""), "robot"), gripper)
@@ -328,6 +381,9 @@ def parse_cell_config(data: dict[str, Any], source: str = "<dict>", base: Path |
     for i, (a, b) in enumerate(zip(wmin, wmax, strict=True)):
         if a >= b:
             raise ConfigError(f"workspace.min[{i}]: must be below workspace.max[{i}] ({a} >= {b})")
+
+    workspace = Workspace(wmin, wmax)
+    layout = _parse_layout(_table(data["layout"], "layout"), workspace) if "layout" in data else None
 
     lim = _table(data.get("limits", {}), "limits")
     _unknown(lim, {"max_speed", "max_rotation_speed", "max_start_distance"}, "limits")
@@ -364,11 +420,12 @@ def parse_cell_config(data: dict[str, Any], source: str = "<dict>", base: Path |
         robot=robot,
         cameras=cameras,
         calibration=calibration,
-        workspace=Workspace(wmin, wmax),
+        workspace=workspace,
         limits=limits,
         control_hz=hz,  # type: ignore[arg-type]
         task_library=library,
         sync_tolerance=tol,
+        layout=layout,
         source=source,
     )
 
@@ -428,4 +485,24 @@ max = [1.0, 0.6, 0.8]
 max_speed = 0.5                # m/s
 max_rotation_speed = 1.5       # rad/s
 max_start_distance = 0.05      # m between the arm and a plan's first pose
+
+# What play's vision components know of the cell (`tether play --world franka`): the surfaces
+# objects stand on, lowest first (the first is the table: its top height z and extent x, y), and
+# the part of the table the tasks still reach. Measure them in the robot base frame.
+[layout]
+reach_x = [0.3, 0.75]
+reach_y = [-0.35, 0.35]
+container_floor = 0.01         # m a fruit in the container rests above the container's base
+
+[[layout.surfaces]]
+name = "table"
+z = 0.0
+x = [0.2, 1.0]
+y = [-0.6, 0.6]
+
+# [[layout.surfaces]]          # a shelf, if the task library uses one
+# name = "shelf"
+# z = 0.25
+# x = [0.75, 0.95]
+# y = [-0.3, 0.3]
 """
