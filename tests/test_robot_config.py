@@ -21,6 +21,22 @@ def test_example_cell_parses(tmp_path):
     assert cell.robot.ip == "172.16.0.2" and set(cell.cameras) == {"left", "right"}
     assert cell.calibration == tmp_path / "calibration.json" and cell.control_hz == 15
     assert cell.cameras["left"].intrinsics == "factory"
+    assert cell.layout is not None and cell.layout.table.name == "table" and cell.layout.table.z == 0.0
+    assert cell.layout.reach_x == (0.3, 0.75) and cell.layout.in_reach([0.5, 0.0])
+
+
+def test_layout_is_optional_and_keeps_its_order():
+    d = _example()
+    d.pop("layout")
+    assert parse_cell_config(d).layout is None
+    d = _example()
+    d["layout"]["surfaces"].append({"name": "shelf", "z": 0.25, "x": [0.75, 0.95], "y": [-0.3, 0.3]})
+    layout = parse_cell_config(d).layout
+    assert [s.name for s in layout.surfaces] == ["table", "shelf"] and layout.surfaces[1].x == (0.75, 0.95)
+
+
+def _surface(d: dict, **changes) -> None:
+    d["layout"]["surfaces"][0].update(changes)
 
 
 @pytest.mark.parametrize(
@@ -38,6 +54,23 @@ def test_example_cell_parses(tmp_path):
         (lambda d: d["workspace"].__setitem__("min", [0, 0, 2]), "workspace.min[2]"),
         (lambda d: d["limits"].__setitem__("max_speed", 1.0), "limits.max_speed"),
         (lambda d: d.__setitem__("robots", {}), "robots: unknown field"),
+        (lambda d: d["layout"].pop("surfaces"), "layout.surfaces: missing required field"),
+        (lambda d: d["layout"].__setitem__("surfaces", []), "layout.surfaces: must be a non-empty list"),
+        (lambda d: _surface(d, name="bench"), "layout.surfaces[0].name: the first surface is the table"),
+        (lambda d: _surface(d, z="low"), "layout.surfaces[0].z: must be a number"),
+        (lambda d: _surface(d, z=1.5), "layout.surfaces[0].z: 1.5 m is outside the workspace"),
+        (lambda d: _surface(d, x=[0.9, 0.2]), "layout.surfaces[0].x: must be [low, high]"),
+        (lambda d: _surface(d, y=[0.1]), "layout.surfaces[0].y: must be a list of 2 numbers"),
+        (lambda d: _surface(d, height=0.1), "layout.surfaces[0].height: unknown field"),
+        (lambda d: d["layout"]["surfaces"].append({"name": "table", "z": 0.2, "x": [0, 1], "y": [0, 1]}),
+         "layout.surfaces[1].name: two surfaces are named 'table'"),
+        (lambda d: d["layout"]["surfaces"].append({"name": "shelf", "z": -0.01, "x": [0, 1], "y": [0, 1]}),
+         "layout.surfaces[1].z: surfaces are listed lowest first"),
+        (lambda d: d["layout"].__setitem__("reach_y", [-0.8, 0.3]),
+         "layout.reach_y: [-0.8, 0.3] reaches beyond"),
+        (lambda d: d["layout"].pop("reach_x"), "layout.reach_x: missing required field"),
+        (lambda d: d["layout"].__setitem__("container_floor", -0.01), "layout.container_floor: must be >= 0"),
+        (lambda d: d["layout"].__setitem__("reach", 1), "layout.reach: unknown field"),
     ],
 )
 def test_bad_fields_are_named(mutate, message):
