@@ -115,6 +115,11 @@ def test_franka_play_refuses_before_it_connects(tmp_path):
     with pytest.raises(TetherError, match="detector 'sim'"):
         franka_play_loop(cfg, _cell(tmp_path), ask=lambda m: pytest.fail(f"asked: {m}"))
     assert not (tmp_path / "run").exists()
+    d = tomllib.loads(EXAMPLE_CELL)
+    d["tasks"] = {"library": "my_tasks.toml"}  # the cell's own library, when --library is not given
+    cell = parse_cell_config(d, source="cell.toml", base=tmp_path)
+    with pytest.raises(TetherError, match=r"task library not found: .*my_tasks\.toml"):
+        franka_play_loop(replace(cfg, detector="vision"), cell, ask=lambda m: pytest.fail(f"asked: {m}"))
 
 
 def _cli(*args: str) -> tuple[int, str]:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Callable, Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +82,9 @@ def check_play_config(config: PlayConfig, cell: CellConfig) -> None:
     if not (Path(config.demos) / "meta" / "info.json").is_file():
         raise TetherError(f"--demos {config.demos}: not a demo dataset (no meta/info.json); record one with "
                           "`tether demos teleop --world franka`")
+    if config.library is not None and not Path(config.library).is_file():
+        raise TetherError(f"task library not found: {config.library} (--library, or the cell's "
+                          "[tasks] library)")
     bad = [f"{name} {getattr(config, name)!r}" for name, names in PRIVILEGED.items()
            if getattr(config, name) in names]
     if bad:
@@ -246,9 +249,12 @@ def franka_play_loop(
     log: Callable[[str], None] | None = None,
 ) -> PlayLoop:
     """``tether play --world franka``: the settings checked, then the cell file's FrankaWorld
-    playing (closed again if the loop cannot be set up)."""
+    playing (closed again if the loop cannot be set up). The cell's ``[tasks] library`` is the
+    task library unless the config names one."""
     from tether.robot.franka import make_franka_world
 
+    if config.library is None and cell.task_library is not None:
+        config = replace(config, library=cell.task_library)
     check_play_config(config, cell)
     world = make_franka_world(cell, log=log)
     try:
