@@ -166,6 +166,7 @@ class SimPerson:
     def __init__(self, world, library: TaskLibrary | None = None) -> None:
         self.world = world
         self.asked: list[str] = []
+        self.found: list[dict[str, str]] = []  # the scene as the person found it, at each reset
         self.reset = SimReset(world.truth, library or TaskLibrary.default())
 
     def __call__(self, message: str) -> str:
@@ -175,6 +176,7 @@ class SimPerson:
                 self.world.set_object_pose(name, np.array([5.0 + i, 5.0, -2.0]))
             mujoco.mj_forward(self.world.model, self.world.data)
         else:
+            self.found.append(self.world.truth.role_locations())
             self.reset(np.random.default_rng(len(self.asked)), message)
         return ""
 
@@ -260,8 +262,9 @@ def test_play_without_truth_sees_the_cell_it_set_up(play_demos, tmp_path):
         r = recs[0]
         assert r.truth is None and not r.privileged and r.plan.planner == "vision" and r.detector == "vision"
         assert r.seen_before is not None and set(r.seen_before) == {"fruit", "container"}
-        if r.intervention is None:  # the scene the attempt left, as the estimator saw it
-            assert {k: v["location"] for k, v in r.seen.items()} == world.truth.role_locations()
+        # the scene the attempt left (the person reset it after, if the detector asked), as seen
+        left = person.found[-1] if r.intervention else world.truth.role_locations()
+        assert {k: v["location"] for k, v in r.seen.items()} == left
         # resumed: the saved empty cell, no question to the person, no new scene
         asked = len(person.asked)
         loop = cell_play_loop(world, cfg, cell_layout(world.config), world_info=info, ask=_never)
