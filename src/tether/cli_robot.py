@@ -288,6 +288,33 @@ SIM_BOARD_POSES = ("0.39,0.19,0.001,180,0,0", "0.45,0.25,0.001,180,0,12", "0.33,
                    "0.42,0.08,0.001,180,0,20")
 
 
+def _board_world(stack: ExitStack, world: str, config: Path | None, charuco: Any = None,
+                 **board_kw: Any) -> tuple[Any, Any, Any]:
+    """(world, scene or None, board) for a calibration step: in sim the scene gets the ``charuco``
+    board (a ``tether.sim.charuco.config_of`` result) and the simulator moves it; on a cell the
+    person does (``OperatorBoard``)."""
+    from tether.calibration.procedure import OperatorBoard
+
+    if world == "sim":
+        from tether.sim.charuco import SimBoard
+        from tether.sim.world import SimWorld
+
+        scene = _scene(config, charuco=charuco)
+        w = stack.enter_context(SimWorld(scene))
+        return w, scene, SimBoard(w, **board_kw)
+    w = stack.enter_context(_franka(config, undistort=False))  # type: ignore[arg-type]
+    return w, None, OperatorBoard()
+
+
+def _table_board(world: str, spec: Any) -> Any:
+    """The sim board lying on the table (None on a cell)."""
+    if world != "sim":
+        return None
+    from tether.sim.charuco import config_of
+
+    return config_of(spec, mount="table")
+
+
 @calibrate_app.command("intrinsics")
 def calibrate_intrinsics_cmd(
     out: Annotated[Path | None, typer.Option("--out", help="Calibration file (default: the cell's).")] = None,
@@ -309,23 +336,14 @@ def calibrate_intrinsics_cmd(
     Writes the lens into the calibration file (``_intrinsics``); an extrinsics step then makes it
     a full calibration. A picture of every view's corners and reprojections goes beside the file."""
     try:
-        from tether.calibration.procedure import OperatorBoard, intrinsics
+        from tether.calibration.procedure import intrinsics
 
         _check_world(world, config)
         target = _out_file(out, world, config)
         spec = _spec(squares, square, marker, dictionary)
         with ExitStack() as stack:
-            if world == "sim":
-                from tether.sim.charuco import SimBoard, config_of
-                from tether.sim.world import SimWorld
-
-                scene = _scene(config, charuco=config_of(spec, mount="table"))
-                w = stack.enter_context(SimWorld(scene))
-                board: Any = SimBoard(w, seed=seed)
-            else:
-                scene = None
-                w = stack.enter_context(_franka(config, undistort=False))  # type: ignore[arg-type]
-                board = OperatorBoard()
+            w, scene, board = _board_world(stack, world, config, _table_board(world, spec),
+                                           **({"seed": seed} if world == "sim" else {}))
             results = {c: intrinsics(w, c, spec, board, views=views, distortion=distortion)
                        for c in _cameras(w, world, scene, cameras)}
             _finish("intrinsics", results, target, world, w, spec, as_json)
@@ -352,7 +370,7 @@ def calibrate_extrinsics_cmd(
 ) -> None:
     """Each camera's pose in the robot base frame from the board lying at known poses."""
     try:
-        from tether.calibration.procedure import OperatorBoard, known_board
+        from tether.calibration.procedure import known_board
 
         _check_world(world, config)
         target = _out_file(out, world, config)
@@ -361,17 +379,7 @@ def calibrate_extrinsics_cmd(
             raise TetherError("--board-pose is required with --world franka (where the board lies)")
         poses = [_parse_pose(p) for p in (board_pose or SIM_BOARD_POSES)]
         with ExitStack() as stack:
-            if world == "sim":
-                from tether.sim.charuco import SimBoard, config_of
-                from tether.sim.world import SimWorld
-
-                scene = _scene(config, charuco=config_of(spec, mount="table"))
-                w = stack.enter_context(SimWorld(scene))
-                board: Any = SimBoard(w)
-            else:
-                scene = None
-                w = stack.enter_context(_franka(config, undistort=False))  # type: ignore[arg-type]
-                board = OperatorBoard()
+            w, scene, board = _board_world(stack, world, config, _table_board(world, spec))
             names = _cameras(w, world, scene, cameras)
             results = known_board(w, names, spec, board, poses, _lenses(target, w, names, intrinsics_from))
             _finish("known-board", results, target, world, w, spec, as_json,
@@ -401,28 +409,21 @@ def calibrate_hand_eye_cmd(
     """Each static camera's pose from the board held by the gripper, the arm moving it through
     ``--poses`` poses (eye-to-hand ``calibrateRobotWorldHandEye``, refined on the corners)."""
     try:
-        from tether.calibration.procedure import OperatorBoard, hand_eye_poses, hand_eye_views, solve_hand_eye
+        from tether.calibration.procedure import hand_eye_poses, hand_eye_views, solve_hand_eye
 
         _check_world(world, config)
         target = _out_file(out, world, config)
         spec = _spec(squares, square, marker, dictionary)
         width, height = spec.size
-        with ExitStack() as stack:
-            if world == "sim":
-                from tether.sim.charuco import SimBoard, config_of
-                from tether.sim.world import SimWorld
+        held = None
+        if world == "sim":
+            from tether.sim.charuco import config_of
 
-                # the board on a short rod in the gripper: centred 10 cm beyond the fingertips (the hand
-                # hides little of it), face up when they point down
-                held = config_of(spec, mount="gripper", position=(-width / 2, -height / 2, 0.10),
-                                 rpy=(0, 0, 0))
-                scene = _scene(config, charuco=held)
-                w = stack.enter_context(SimWorld(scene))
-                board: Any = SimBoard(w)
-            else:
-                scene = None
-                w = stack.enter_context(_franka(config, undistort=False))  # type: ignore[arg-type]
-                board = OperatorBoard()
+            # the board on a short rod in the gripper: centred 10 cm beyond the fingertips (the hand
+            # hides little of it), face up when they point down
+            held = config_of(spec, mount="gripper", position=(-width / 2, -height / 2, 0.10), rpy=(0, 0, 0))
+        with ExitStack() as stack:
+            w, scene, board = _board_world(stack, world, config, held)
             names = _cameras(w, world, scene, cameras)
             lenses = _lenses(target, w, names, intrinsics_from)
             targets = hand_eye_poses(_vec3(center, "--center"), poses, tilt_deg=tilt, seed=seed)
