@@ -15,6 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from tether.config_fields import choice as _choice
+from tether.config_fields import number as _num
+from tether.config_fields import required as _req
+from tether.config_fields import table as _table
+from tether.config_fields import unknown as _unknown
 from tether.errors import ConfigError
 from tether.perception.cell import CellLayout, Surface
 from tether.world import Workspace
@@ -111,38 +116,6 @@ class CellConfig:
 # --- parsing helpers ---------------------------------------------------------------------------
 
 
-def _table(d: Any, path: str) -> dict[str, Any]:
-    if not isinstance(d, dict):
-        raise ConfigError(f"{path}: must be a table, got {type(d).__name__}")
-    return d
-
-
-def _unknown(d: dict[str, Any], allowed: set[str], path: str) -> None:
-    extra = sorted(set(d) - allowed)
-    if extra:
-        where = f"{path}.{extra[0]}" if path else extra[0]
-        raise ConfigError(f"{where}: unknown field (allowed: {', '.join(sorted(allowed))})")
-
-
-def _req(d: dict[str, Any], key: str, path: str) -> Any:
-    if key not in d:
-        raise ConfigError(
-            f"{path}.{key}: missing required field" if path else f"{key}: missing required field"
-        )
-    return d[key]
-
-
-def _num(v: Any, path: str, *, positive: bool = False, lo: float | None = None) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ConfigError(f"{path}: must be a number, got {v!r}")
-    v = float(v)
-    if positive and v <= 0:
-        raise ConfigError(f"{path}: must be > 0, got {v}")
-    if lo is not None and v < lo:
-        raise ConfigError(f"{path}: must be >= {lo}, got {v}")
-    return v
-
-
 def _int(v: Any, path: str, lo: int = 1) -> int:
     if isinstance(v, bool) or not isinstance(v, int) or v < lo:
         raise ConfigError(f"{path}: must be an integer >= {lo}, got {v!r}")
@@ -159,12 +132,6 @@ def _scalar_or_vec(v: Any, n: int, path: str) -> tuple[float, ...]:
     if isinstance(v, int | float) and not isinstance(v, bool):
         return (_num(v, path, positive=True),) * n
     return _vec(v, n, path, positive=True)
-
-
-def _choice(v: Any, options: tuple[str, ...], path: str) -> str:
-    if v not in options:
-        raise ConfigError(f"{path}: must be one of {', '.join(options)}; got {v!r}")
-    return str(v)
 
 
 def _path(v: Any, base: Path, what: str) -> Path:

@@ -14,6 +14,10 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from tether.config_fields import choice as _choice
+from tether.config_fields import number as _num
+from tether.config_fields import table as _table
+from tether.config_fields import unknown as _unknown
 from tether.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -189,17 +193,6 @@ def _get(d: dict[str, Any], key: str, path: str, default: Any = ...) -> Any:
     return default
 
 
-def _num(v: Any, path: str, *, lo: float | None = None, positive: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ConfigError(f"{path}: must be a number, got {v!r}")
-    v = float(v)
-    if positive and v <= 0:
-        raise ConfigError(f"{path}: must be > 0, got {v}")
-    if lo is not None and v < lo:
-        raise ConfigError(f"{path}: must be >= {lo}, got {v}")
-    return v
-
-
 def _int(v: Any, path: str, *, lo: int = 0) -> int:
     if isinstance(v, bool) or not isinstance(v, int):
         raise ConfigError(f"{path}: must be an integer, got {v!r}")
@@ -226,24 +219,6 @@ def _color(v: Any, path: str) -> tuple[float, float, float]:
     if any(x < 0 or x > 1 for x in c):
         raise ConfigError(f"{path}: colour components must be in [0, 1], got {list(c)}")
     return c  # type: ignore[return-value]
-
-
-def _choice(v: Any, options: tuple[str, ...], path: str) -> str:
-    if v not in options:
-        raise ConfigError(f"{path}: must be one of {', '.join(options)}; got {v!r}")
-    return str(v)
-
-
-def _table(d: Any, path: str) -> dict[str, Any]:
-    if not isinstance(d, dict):
-        raise ConfigError(f"{path}: must be a table, got {type(d).__name__}")
-    return d
-
-
-def _unknown(d: dict[str, Any], allowed: set[str], path: str) -> None:
-    extra = sorted(set(d) - allowed)
-    if extra:
-        raise ConfigError(f"{path}.{extra[0]}: unknown field (allowed: {', '.join(sorted(allowed))})")
 
 
 def _parse_object(name: str, d: dict[str, Any]) -> ObjectConfig:
