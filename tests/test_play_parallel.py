@@ -129,14 +129,16 @@ def test_one_worker_plays_what_the_sequential_loop_plays(setup, ray_local, tmp_p
     seq = sim_play_loop(_config(tmp_path / "seq", demos, lib, 3))
     try:
         seq.run()
+        components = dict(seq.components)
     finally:
         seq.close()
         seq.world.close()
+    assert components == {"planner": "vision", "evaluator": "vision", "detector": "vision"}  # the defaults
     par = ParallelPlayLoop(SimPlayWorlds(load_config(), None, lib), _config(tmp_path / "par", demos, lib, 3),
                            workers=1)
     try:
         par.run()
-        assert par.components == {"planner": "symbolic", "evaluator": "sim", "detector": "sim"}
+        assert par.components == components
     finally:
         par.close()
     a, b = read_log(tmp_path / "seq" / LOG_NAME), read_log(tmp_path / "par" / LOG_NAME)
