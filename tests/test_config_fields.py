@@ -21,6 +21,10 @@ def test_errors_name_the_field():
         number(-1, "objects.bowl.mass", positive=True)
     with pytest.raises(ConfigError, match=r"must be a number, got True"):
         number(True, "x")
+    with pytest.raises(ConfigError, match=r"^objects\.bowl\.mass: must be finite, got nan"):
+        number(float("nan"), "objects.bowl.mass", positive=True)
+    with pytest.raises(ConfigError, match=r"must be finite, got inf"):
+        number(float("inf"), "x")
     with pytest.raises(ConfigError, match=r"^x: must be >= 2, got 1\.0"):
         number(1, "x", lo=2)
     with pytest.raises(ConfigError, match=r"^kind: must be one of box, cylinder; got 'ball'"):

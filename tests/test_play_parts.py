@@ -71,3 +71,20 @@ def test_ucb_ties_are_broken_at_random():
     b = UCBBandit()
     picks = {b.select("t", ["x", "y", "z"], 1, np.random.default_rng(s))[0] for s in range(30)}
     assert picks == {"x", "y", "z"}
+
+
+def test_only_privileged_components_see_the_truth():
+    from tether.play.registry import PLANNERS, BuildContext
+    from tether.tasks import TaskLibrary
+
+    seen = {}
+    PLANNERS.register("test-plain", lambda ctx: seen.setdefault("plain", ctx.truth), overwrite=True)
+    PLANNERS.register("test-priv", lambda ctx: seen.setdefault("priv", ctx.truth), privileged=True,
+                      overwrite=True)
+    truth = object()
+    ctx = BuildContext(TaskLibrary.default(), world=None, truth=truth)  # type: ignore[arg-type]
+    PLANNERS.make("test-plain", ctx)
+    PLANNERS.make("test-priv", ctx)
+    assert seen == {"plain": None, "priv": truth}
+    assert PLANNERS.is_privileged("test-priv") and not PLANNERS.is_privileged("test-plain")
+    assert ctx.truth is truth  # the caller's context is left as it was

@@ -232,3 +232,32 @@ def test_a_non_privileged_matcher_sees_images_calibrations_and_provenance_only()
     for v in spy.views:
         assert isinstance(v.image, np.ndarray) and isinstance(v.origin, str)
         assert v.calibration is CAMS[v.camera] or np.allclose(v.calibration.K, CAMS[v.camera].K)
+
+
+def test_only_privileged_policies_receive_the_truth_handle():
+    from tether.errors import TetherError
+    from tether.policies import _FACTORIES, NEEDS_MATCHER, PRIVILEGED, make_policy, register_policy
+
+    seen = {}
+
+    def factory(name):
+        def build(demos, **kw):
+            seen[name] = kw
+            return object()
+        return build
+
+    truth = object()
+    try:
+        register_policy("test-plain", factory("plain"))
+        register_policy("test-priv", factory("priv"), privileged=True)
+        make_policy("test-plain", [object()], truth=truth, config=None)
+        make_policy("test-priv", [object()], truth=truth)
+        assert "truth" not in seen["plain"] and seen["plain"] == {"config": None}
+        assert seen["priv"]["truth"] is truth
+        with pytest.raises(TetherError, match="privileged"):
+            make_policy("test-priv", [object()])
+    finally:
+        for n in ("test-plain", "test-priv"):
+            _FACTORIES.pop(n, None)
+            NEEDS_MATCHER.discard(n)
+            PRIVILEGED.discard(n)

@@ -514,7 +514,14 @@ def demos_teleop(
         from tether.tasks import TaskLibrary
 
         _check_world(world, config)
-        spec = TaskLibrary.default().get(task)
+        library = TaskLibrary.default()
+        if world == "franka":  # the cell's own tasks, as `tether play --world franka` uses them
+            from tether.robot.config import load_cell_config
+
+            cell = load_cell_config(config)  # type: ignore[arg-type]
+            if cell.task_library is not None:
+                library = TaskLibrary.from_toml(cell.task_library)
+        spec = library.get(task)
         with ExitStack() as stack:
             notes = None
             if world == "sim":

@@ -3,6 +3,7 @@ the field by its dotted path, e.g. ``objects.bowl.mass: must be > 0, got -1.0``.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from tether.errors import ConfigError
@@ -34,6 +35,8 @@ def number(v: Any, path: str, *, positive: bool = False, lo: float | None = None
     if isinstance(v, bool) or not isinstance(v, int | float):
         raise ConfigError(f"{path}: must be a number, got {v!r}")
     v = float(v)
+    if not math.isfinite(v):
+        raise ConfigError(f"{path}: must be finite, got {v}")
     if positive and v <= 0:
         raise ConfigError(f"{path}: must be > 0, got {v}")
     if lo is not None and v < lo:

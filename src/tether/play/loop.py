@@ -470,6 +470,8 @@ class AttemptRunner:
 
     def close(self) -> None:
         self._pool.shutdown(wait=True)
+        if self._matcher is not None and hasattr(self._matcher, "close"):
+            self._matcher.close()  # e.g. the oracle's render-only worlds
 
 
 class PlayDriver:

@@ -10,7 +10,7 @@ only when asked for.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Generic, TypeVar
 
 from tether.correspondence.base import Matcher
@@ -47,14 +47,24 @@ class Registry(Generic[T]):
     def __init__(self, kind: str) -> None:
         self.kind = kind
         self._factories: dict[str, Callable[[BuildContext], T]] = {}
+        self._privileged: set[str] = set()
 
-    def register(self, name: str, factory: Callable[[BuildContext], T], *, overwrite: bool = False) -> None:
+    def register(self, name: str, factory: Callable[[BuildContext], T], *, privileged: bool = False,
+                 overwrite: bool = False) -> None:
+        """``privileged``: the component reads the world's truth (only then does its context hold it)."""
         if name in self._factories and not overwrite:
             raise ValueError(f"a {self.kind} named {name!r} is already registered (pass overwrite=True)")
         self._factories[name] = factory
+        if privileged:
+            self._privileged.add(name)
+        else:
+            self._privileged.discard(name)
 
     def names(self) -> tuple[str, ...]:
         return tuple(self._factories)
+
+    def is_privileged(self, name: str) -> bool:
+        return name in self._privileged
 
     def make(self, name: str, ctx: BuildContext) -> T:
         factory = self._factories.get(name)
@@ -62,6 +72,8 @@ class Registry(Generic[T]):
             raise UnknownComponentError(
                 f"unknown {self.kind} {name!r}; known: {', '.join(sorted(self._factories))} "
                 "(simulator components register when tether.sim is imported)")
+        if name not in self._privileged:
+            ctx = replace(ctx, truth=None)  # a non-privileged component never receives the truth
         return factory(ctx)
 
 

@@ -61,8 +61,12 @@ _FACTORIES: dict[str, PolicyFactory] = {"tether": _tether, "replay": _replay}
 NEEDS_MATCHER = {"tether", "replay"}
 
 
+# which policies read privileged truth: only they are handed make_policy's ``truth=``
+PRIVILEGED: set[str] = set()
+
+
 def register_policy(name: str, factory: PolicyFactory, *, needs_matcher: bool = False,
-                    overwrite: bool = False) -> None:
+                    privileged: bool = False, overwrite: bool = False) -> None:
     if name in _FACTORIES and not overwrite:
         raise ValueError(f"a policy named {name!r} is already registered (pass overwrite=True)")
     _FACTORIES[name] = factory
@@ -70,6 +74,10 @@ def register_policy(name: str, factory: PolicyFactory, *, needs_matcher: bool = 
         NEEDS_MATCHER.add(name)
     else:
         NEEDS_MATCHER.discard(name)
+    if privileged:
+        PRIVILEGED.add(name)
+    else:
+        PRIVILEGED.discard(name)
 
 
 def registered_policies() -> tuple[str, ...]:
@@ -86,4 +94,9 @@ def make_policy(name: str, demos: list[DemoSummary], **kwargs: Any) -> Policy:
         raise TetherError(f"policy {name!r} needs at least one demo summary")
     if name in NEEDS_MATCHER and kwargs.get("matcher") is None:
         raise TetherError(f"policy {name!r} needs a correspondence matcher")
+    truth = kwargs.pop("truth", None)
+    if name in PRIVILEGED:
+        if truth is None:
+            raise TetherError(f"policy {name!r} is privileged: it needs the world's truth handle (truth=...)")
+        kwargs["truth"] = truth  # a non-privileged policy never receives it
     return factory(demos, **kwargs)

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from tether.episode import Episode
+from tether.errors import ConfigError
 from tether.geometry import CameraCalibration
 from tether.robot.config import CellConfig
 from tether.robot.safety import JointGuard, check_plan, plan_speed_problem
@@ -399,16 +400,17 @@ class FrankaWorld:
         f = self._franky
         t0 = self.clock()
         self._halt()
-        if self._robot.has_errors:
-            self.recover()
-        self._command_gripper(False)
-        self._gripper_idle()  # open before the arm moves, so nothing held is carried home
-        g = self.cell.robot.gripper
-        if self._gripper is not None and g is not None and float(self._gripper.width) < g.open_width - 0.005:
-            self._gripper.move(g.open_width, g.speed)  # however it was left (another program, Desk)
         try:
+            if self._robot.has_errors:
+                self.recover()
+            self._command_gripper(False)
+            self._gripper_idle()  # open before the arm moves, so nothing held is carried home
+            g = self.cell.robot.gripper
+            if (self._gripper is not None and g is not None
+                    and float(self._gripper.width) < g.open_width - 0.005):
+                self._gripper.move(g.open_width, g.speed)  # however it was left (another program, Desk)
             self._robot.move(f.JointMotion(list(self.cell.robot.home)))
-        except (f.ControlException, f.CommandException, RuntimeError) as exc:
+        except self._faults() as exc:
             reason = self._fault(exc)
             self._halt()
             return Outcome(None, 0, self.clock() - t0, aborted=True, reason=reason)
@@ -470,6 +472,12 @@ def make_franka_world(
         distortion = load_distortion(cell.calibration) if undistort else {}
     elif cell.calibration is not None and log is not None:
         log(f"no calibration file at {cell.calibration} yet: observations carry no calibration")
+    for cam, cal in calibs.items():
+        want = cell.cameras.get(cam)
+        if want is not None and (cal.width, cal.height) != (want.width, want.height):
+            raise ConfigError(f"cameras.{cam}: the calibration in {cell.calibration} is for "
+                              f"{cal.width}x{cal.height} frames, the cell asks for "
+                              f"{want.width}x{want.height}; calibrate again at this resolution")
     rig = CameraRig.from_cell(cell) if cameras else None
     try:
         if rig is not None:

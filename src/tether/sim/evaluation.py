@@ -157,6 +157,7 @@ class TrialRunner:
                    if needs_matcher else None)
         xview = (make_matcher(cell.cross_view, truth=self.world.truth)
                  if cell.cross_view and needs_matcher else None)
+        self._matchers = [m for m in (matcher, xview) if m is not None]
         cache = FeatureCache(feature_cache_dir(cell.demos))
         self.policy: Policy = make_policy(cell.policy, summaries, matcher=matcher, config=pconf,
                                           cross_view=xview, feature_cache=cache, truth=self.world.truth)
@@ -186,6 +187,9 @@ class TrialRunner:
         return TrialResult(trial, ok, False, reason, plan.source, decision, plan.timings), out.episode
 
     def close(self) -> None:
+        for m in self._matchers:
+            if hasattr(m, "close"):
+                m.close()  # the oracle's render-only worlds
         self.world.close()
 
 

@@ -25,6 +25,7 @@ from tether.errors import TetherError
 from tether.learn.checkpoint import load_episodes
 from tether.learn.predictor import ChunkPolicy
 from tether.learn.rollout import RolloutResult, rollout, rollout_video_frames
+from tether.sim.challenge.config import scene_for
 from tether.sim.config import SceneConfig, load_config
 from tether.sim.evaluation import trial_rng
 from tether.sim.tasks import get_task, instruction
@@ -154,7 +155,7 @@ def evaluate_checkpoint(
     refs = load_episodes(Path(ckpt))
     limit = max_steps or int(1.5 * max(r.length for r in refs))
     layouts = training_layouts(ckpt)
-    sim = SimWorld(config if isinstance(config, SceneConfig) else load_config(config))
+    sim = SimWorld(scene_for(task, config if isinstance(config, SceneConfig) else load_config(config)))
     try:
         missing = [c for c in policy.cameras if c not in sim.camera_names]
         if missing:

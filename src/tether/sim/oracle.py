@@ -48,6 +48,10 @@ class OracleMatcher:
         self.occlusion_tolerance = occlusion_tolerance
         self.scenes = SceneRenderer(truth)
 
+    def close(self) -> None:
+        """Close the render-only worlds built for scenes of other objects."""
+        self.scenes.close()
+
     def match(self, source: View, pixels: NDArray[np.float64], target: View) -> MatchResult:
         px = check_pixels(pixels, source)
         states = []

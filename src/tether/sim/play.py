@@ -109,10 +109,10 @@ def _symbolic(ctx: BuildContext) -> SearchPlanner:
     return SearchPlanner(ctx.library, lambda _obs: truth.role_locations(), name="symbolic", privileged=True)
 
 
-PLANNERS.register("symbolic", _symbolic)
-JUDGES.register("sim", lambda ctx: SimJudge(ctx.require_truth("the sim judge")))
+PLANNERS.register("symbolic", _symbolic, privileged=True)
+JUDGES.register("sim", lambda ctx: SimJudge(ctx.require_truth("the sim judge")), privileged=True)
 DETECTORS.register("sim", lambda ctx: SimInterventionDetector(ctx.require_truth("the sim detector"),
-                                                              ctx.library))
+                                                              ctx.library), privileged=True)
 
 
 def record_play_demos(config: PlayConfig, scene: SceneConfig, log: Callable[[str], None],

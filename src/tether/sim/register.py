@@ -35,5 +35,5 @@ def _play_components() -> None:
 
 
 register_matcher("oracle", _oracle, privileged=True, overwrite=True)
-register_policy("pose-oracle", _pose_oracle, overwrite=True)
+register_policy("pose-oracle", _pose_oracle, privileged=True, overwrite=True)
 _play_components()
