@@ -97,3 +97,22 @@ def test_estimates_are_cached_by_observation(seen):
     w, _, est = seen
     obs = w.observe()
     assert est.estimate(obs) is est.estimate(obs)
+
+
+def test_shade_gate_drops_light_drift_and_keeps_objects():
+    from tether.perception.masks import ShadeGate, foreground
+
+    rng = np.random.default_rng(0)
+    h, w = 120, 160
+    wall = np.full((h, w, 3), (150, 150, 160), np.float32)
+    bg = np.clip(wall + rng.normal(0, 2, wall.shape), 0, 255).astype(np.uint8)
+    # the light turned: the right third of the wall 20 % brighter (one gain cannot follow that)
+    lit = wall.copy()
+    lit[:, 2 * w // 3:] *= 1.2
+    lit[40:70, 20:50] = (30, 60, 200)  # and a blue bowl stands on the left
+    img = np.clip(lit + rng.normal(0, 2, lit.shape), 0, 255).astype(np.uint8)
+    plain = foreground(bg, img, gate=None)
+    gated = foreground(bg, img, gate=ShadeGate())
+    assert plain[:, 2 * w // 3 + 5:].mean() > 0.5  # the plain test calls the brighter wall changed
+    assert gated[:, 2 * w // 3 + 5:].mean() < 0.01  # the gate does not
+    assert gated[45:65, 25:45].all()  # the object is kept whole

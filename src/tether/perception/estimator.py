@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from tether.errors import TetherError
 from tether.perception.cell import CellSetup
 from tether.perception.hull import Blob, VoxelGrid
-from tether.perception.masks import RoleColours, disc_pixels, foreground, silhouette
+from tether.perception.masks import RoleColours, ShadeGate, disc_pixels, foreground, silhouette
 from tether.summary import DemoSummary
 from tether.tasks import IN_CONTAINER, TaskSpec
 from tether.world import Observation
@@ -85,6 +85,7 @@ class EstimatorConfig:
     phantom: float = 0.06  # m the hull may reach below an object's true base
     in_container: float = 0.8  # fruit inside the container's radius times this: it is in it
     key_radius_px: float = 6.0  # around a demo's grasp keypoint, at 640 px width
+    shade_gate: bool = True  # a change of brightness alone is light drift, not an object (masks.ShadeGate)
 
 
 class SceneEstimator:
@@ -123,7 +124,7 @@ class SceneEstimator:
                 continue
             for cam in setup.cameras:
                 img = d.images[cam]
-                fg = foreground(setup.backgrounds[cam], img)
+                fg = foreground(setup.backgrounds[cam], img, gate=ShadeGate() if cfg.shade_gate else None)
                 r = cfg.key_radius_px * img.shape[1] / 640
                 samples[spec.role].append(disc_pixels(img, fg, d.keypoints[cam][0], r))
         missing = [r for r, s in samples.items() if not any(len(x) for x in s)]
@@ -163,7 +164,8 @@ class SceneEstimator:
     def _masks(self, images: Mapping[str, NDArray[np.uint8]]) -> dict[str, dict[str, NDArray[np.bool_]]]:
         out: dict[str, dict[str, NDArray[np.bool_]]] = {r: {} for r in self.colours.roles}
         for cam in self.setup.cameras:
-            fg = foreground(self.setup.backgrounds[cam], images[cam])
+            fg = foreground(self.setup.backgrounds[cam], images[cam],
+                            gate=ShadeGate() if self.config.shade_gate else None)
             for role, m in self.colours.label(images[cam], fg).items():
                 out[role][cam] = m
         return out

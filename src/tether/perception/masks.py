@@ -29,12 +29,42 @@ def hs(image: NDArray[np.uint8]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     return h, s
 
 
+@dataclass(frozen=True)
+class ShadeGate:
+    """A changed pixel is an object only if its colour changed, or its brightness by more than a
+    light drift or a shadow's edge can: a light that turns a few degrees brightens a far wall
+    unevenly, which one gain for the whole image cannot follow, but it leaves the wall's
+    chromaticity (its r:g:b) as it was. Pixels darker than ``dark`` keep the plain test (their
+    chromaticity is noise)."""
+
+    chroma: float = 0.03  # change of normalised r, g or b (each in 0..1) that counts
+    ratio: float = 1.35  # brightness ratio to the empty cell (after the global gain) that counts
+    dark: float = 60.0  # r + g + b below this in both images: chromaticity is not trusted
+
+
+def shade_only(background: NDArray[np.uint8], image: NDArray[np.uint8], gate: ShadeGate
+               ) -> BoolArray:
+    """Pixels whose difference from the background is a change of brightness alone, within
+    ``gate.ratio`` of the image-wide brightness change."""
+    a = cv2.GaussianBlur(background.astype(np.float32), (5, 5), 0)
+    b = cv2.GaussianBlur(image.astype(np.float32), (5, 5), 0)
+    sa, sb = a.sum(axis=-1) + 1e-3, b.sum(axis=-1) + 1e-3
+    chroma = np.abs(b / sb[..., None] - a / sa[..., None]).max(axis=-1)
+    lit = (sa > gate.dark) & (sb > gate.dark)
+    g = float(np.median((sb / sa)[lit][::7])) if lit.sum() > 100 else 1.0
+    r = sb / (g * sa)
+    return lit & (chroma < gate.chroma) & (r < gate.ratio) & (r > 1.0 / gate.ratio)
+
+
 def foreground(background: NDArray[np.uint8], image: NDArray[np.uint8],
-               cfg: ChangeConfig | None = None) -> BoolArray:
-    """Pixels where the view differs from the empty cell (camera noise and light drift discounted)."""
-    m = changed(background, image, cfg or ChangeConfig(floor=14.0, noise_sigmas=6.0)).astype(np.uint8)
-    m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
-    return m.astype(bool)
+               cfg: ChangeConfig | None = None, gate: ShadeGate | None = ShadeGate()) -> BoolArray:
+    """Pixels where the view differs from the empty cell (camera noise and light drift discounted;
+    ``gate=None`` leaves out the brightness-only test)."""
+    m = changed(background, image, cfg or ChangeConfig(floor=14.0, noise_sigmas=6.0))
+    if gate is not None:
+        m &= ~shade_only(background, image, gate)
+    m8 = cv2.morphologyEx(m.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
+    return m8.astype(bool)
 
 
 @dataclass
