@@ -39,20 +39,12 @@ import numpy as np
 
 from tether.data import EpisodeDataset
 from tether.learn.config import DataConfig, EncoderConfig, PolicyConfig, TrainConfig
+from tether.play.stats import wilson
 
 TASKS = ("pineapple-table-bowl", "bowl-table-shelf")
 # successes per task of the last 500-attempt play run (old stack, scene v3, benchmarks/results/play_v3)
 EQUAL_DEFAULT = {"pineapple-table-bowl": 79, "bowl-table-shelf": 84}
 
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    if n == 0:
-        return 0.0, 1.0
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, c - h), min(1.0, c + h)
 
 
 def successes_in(roots: list[Path], task: str) -> int:

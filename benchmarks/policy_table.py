@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tether.play.stats import wilson
 from tether.sim.challenge import CHALLENGE_TASK_NAMES, is_challenge
 from tether.sim.demos import ensure_demos, ensure_demos_of
 from tether.sim.evaluation import evaluate_policy, latency_split
@@ -61,16 +62,6 @@ def demos_for(root: Path, task: str) -> Path:
     """A challenge task's demos live in their own dataset: its world is another scene."""
     return root / "challenge" / task if is_challenge(task) else root
 
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95 % Wilson score interval of a success rate k/n."""
-    if n == 0:
-        return 0.0, 1.0
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return float(max(c - h, 0.0)), float(min(c + h, 1.0))
 
 
 def record_missing(root: Path, tasks: list[str], num: int, workers: SimWorkers | None = None) -> None:
