@@ -1,8 +1,12 @@
 """Camera frames as H.264 video: encoding an episode's cameras, decoding a span of frames.
 
-Frames are stored lossy (crf 13, yuv420p), so frames read back differ slightly from those
+Frames are stored lossy (crf 17, yuv420p), so frames read back differ slightly from those
 written: a mean absolute error of about 1 in 0..255 on smooth renders, more on fine colour
-detail (4:2:0 chroma).
+detail (4:2:0 chroma) and on camera read noise, which the encoder smooths. Measured on a play
+episode of the noisy default scene (161 frames, two 640x480 cameras and the 320x240 wrist):
+preset ultrafast at crf 17 takes 2.2 CPU-s of ffmpeg, 10.8 MB, a mean error of 2.0 levels
+against the noisy frames; veryfast at crf 13 took 8.1 CPU-s, 13.7 MB, 1.9 levels. Encoding is a
+third of a play attempt's CPU, so the faster preset wins.
 """
 
 from __future__ import annotations
@@ -21,9 +25,9 @@ from tether.errors import DatasetError
 VIDEO_CODEC = "libx264"
 VIDEO_CODEC_NAME = "h264"  # what info.json's video.codec says
 VIDEO_PIX_FMT = "yuv420p"
-VIDEO_CRF = 13
+VIDEO_CRF = 17
 VIDEO_GOP = 10
-VIDEO_PRESET = "veryfast"  # encoding dominates append time; slower presets gain little here
+VIDEO_PRESET = "ultrafast"  # see the module docstring
 _SWS_FLAGS = ["-sws_flags", "accurate_rnd+full_chroma_int"]
 
 

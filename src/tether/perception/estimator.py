@@ -95,13 +95,15 @@ class SceneEstimator:
     privileged = False
 
     def __init__(self, setup: CellSetup, colours: RoleColours, shapes: Mapping[str, RoleShape],
-                 config: EstimatorConfig | None = None) -> None:
+                 config: EstimatorConfig | None = None, grid: VoxelGrid | None = None) -> None:
         self.setup = setup
         self.colours = colours
         self.shapes = dict(shapes)
         self.config = config or EstimatorConfig()
-        lo, hi = setup.layout.volume()
-        self.grid = VoxelGrid(lo, hi, self.config.voxel, {c: setup.calibrations[c] for c in setup.cameras})
+        if grid is None:
+            lo, hi = setup.layout.volume()
+            grid = VoxelGrid(lo, hi, self.config.voxel, {c: setup.calibrations[c] for c in setup.cameras})
+        self.grid = grid  # projecting the voxels takes seconds: estimators of one cell share it
         self._cache: OrderedDict[str, SceneEstimate] = OrderedDict()
         self.last_masks: dict[str, dict[str, NDArray[np.bool_]]] = {}
 
@@ -150,7 +152,7 @@ class SceneEstimator:
                 raise TetherError(f"could not measure the {role}'s shape in the demos' first views "
                                   f"({len(seen[role])} views); are the backgrounds of this cell?")
             shapes[role] = RoleShape(*(float(v) for v in np.median(np.array(seen[role]), axis=0)))
-        return cls(setup, colours, shapes, cfg)
+        return cls(setup, colours, shapes, cfg, grid=probe.grid)
 
     def _silhouettes(self, role: str) -> tuple[float, float] | None:
         """(aspect, flare) of the role's last masks: the smaller of the two views' values."""

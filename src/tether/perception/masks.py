@@ -42,18 +42,23 @@ class ShadeGate:
     dark: float = 60.0  # r + g + b below this in both images: chromaticity is not trusted
 
 
-def shade_only(background: NDArray[np.uint8], image: NDArray[np.uint8], gate: ShadeGate
-               ) -> BoolArray:
+def shade_only(background: NDArray[np.uint8], image: NDArray[np.uint8], gate: ShadeGate,
+               where: BoolArray | None = None) -> BoolArray:
     """Pixels whose difference from the background is a change of brightness alone, within
-    ``gate.ratio`` of the image-wide brightness change."""
+    ``gate.ratio`` of the image-wide brightness change; with ``where``, decided only there (the
+    rest is False), which is all :func:`foreground` needs and a fraction of the work."""
     a = cv2.GaussianBlur(background.astype(np.float32), (5, 5), 0)
     b = cv2.GaussianBlur(image.astype(np.float32), (5, 5), 0)
     sa, sb = a.sum(axis=-1) + 1e-3, b.sum(axis=-1) + 1e-3
-    chroma = np.abs(b / sb[..., None] - a / sa[..., None]).max(axis=-1)
     lit = (sa > gate.dark) & (sb > gate.dark)
     g = float(np.median((sb / sa)[lit][::7])) if lit.sum() > 100 else 1.0
-    r = sb / (g * sa)
-    return lit & (chroma < gate.chroma) & (r < gate.ratio) & (r > 1.0 / gate.ratio)
+    out = np.zeros(sa.shape, bool)
+    idx = np.nonzero(np.ones(sa.shape, bool) if where is None else where)
+    pa, pb, qa, qb = a[idx], b[idx], sa[idx], sb[idx]
+    chroma = np.abs(pb / qb[:, None] - pa / qa[:, None]).max(axis=-1)
+    r = qb / (g * qa)
+    out[idx] = lit[idx] & (chroma < gate.chroma) & (r < gate.ratio) & (r > 1.0 / gate.ratio)
+    return out
 
 
 def foreground(background: NDArray[np.uint8], image: NDArray[np.uint8],
@@ -62,7 +67,7 @@ def foreground(background: NDArray[np.uint8], image: NDArray[np.uint8],
     ``gate=None`` leaves out the brightness-only test)."""
     m = changed(background, image, cfg or ChangeConfig(floor=14.0, noise_sigmas=6.0))
     if gate is not None:
-        m &= ~shade_only(background, image, gate)
+        m &= ~shade_only(background, image, gate, where=m)
     m8 = cv2.morphologyEx(m.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
     return m8.astype(bool)
 

@@ -31,15 +31,19 @@ def run(world: SimWorld, actions: ArrayLike, record: Recording | None = None,
         return Outcome(None, 0, 0.0, aborted=True, reason=str(exc))
     initial = world.object_state()
     calib = world.calibrations() if record is not None else {}
-    frames: dict[str, list[NDArray[np.uint8]]] = {c: [] for c in world.camera_names}
+    frames: dict[str, NDArray[np.uint8]] = {}  # filled in place: no per-frame copies, no final stack
+    if record is not None:
+        for c in world.camera_names:
+            cc = world.config.cameras[c]
+            frames[c] = world.frame_pool.take(len(acts) + 1, cc.height, cc.width)
     states: list[NDArray[np.float64]] = []
     rows: list[NDArray[np.float64]] = []
     t0 = world.data.time
 
     def observe() -> None:
         if record is not None:
-            for cam, img in world.render().items():
-                frames[cam].append(img)
+            t = len(states)
+            world.render(out={c: f[t] for c, f in frames.items()})
         states.append(world.robot_state())
 
     for i, a in enumerate(acts):
@@ -65,7 +69,7 @@ def run(world: SimWorld, actions: ArrayLike, record: Recording | None = None,
         task=record.task,
         instruction=record.instruction,
         fps=world.config.control_hz,
-        frames={c: np.stack(v) for c, v in frames.items()},
+        frames=frames,
         actions=np.array(rows),
         state=np.array(states),
         calibration=calib,

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING
 
+import cv2
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -28,6 +29,7 @@ from tether.errors import SimError
 from tether.geometry import CameraCalibration, intrinsics_from_fovy
 from tether.sim import robot
 from tether.sim.config import SceneConfig, load_config
+from tether.sim.frames import FramePool
 from tether.sim.ik import TcpIK
 from tether.sim.scene import BOTTOM_THICKNESS, build_mjcf
 from tether.world import Observation, Outcome, Recording, RobotState, Workspace
@@ -103,6 +105,8 @@ class SimWorld:
             if c not in cfg.cameras:
                 raise SimError(f"unknown camera {c!r}; the config has {', '.join(cfg.cameras)}")
         self._renderers: dict[str, mujoco.Renderer] = {}
+        self._raw: dict[str, NDArray[np.uint8]] = {}  # per-camera scratch render
+        self.frame_pool = FramePool()  # rollouts' frame memory, reused
         self.render_enabled = render
         self._camera_rng = np.random.default_rng(noise_seed)
         self._light_base = (self.model.light_diffuse.copy(), self.model.light_dir.copy(),
@@ -366,25 +370,49 @@ class SimWorld:
             self._renderers[cam] = r
         return r
 
-    def render(self, cameras: list[str] | None = None) -> dict[str, NDArray[np.uint8]]:
-        """What the cameras see: the render, with each camera's read noise and gain flicker."""
-        out = {}
+    def render(self, cameras: list[str] | None = None,
+               out: dict[str, NDArray[np.uint8]] | None = None) -> dict[str, NDArray[np.uint8]]:
+        """What the cameras see: the render, with each camera's read noise and gain flicker.
+
+        With ``out`` (camera -> a (H, W, 3) uint8 array), each image is written there instead of
+        into a new array: a rollout fills its episode's frame arrays in place.
+        """
+        images = {}
         for cam in self.camera_names if cameras is None else cameras:
             r = self._renderer(cam)
             r.update_scene(self.data, camera=cam)
-            out[cam] = self._sensor(cam, r.render())
-        return out
+            dst = None if out is None else out[cam]
+            raw = self._raw.get(cam)
+            if raw is None:
+                raw = self._raw[cam] = np.empty((r.height, r.width, 3), np.uint8)
+            r.render(out=raw)  # a scratch frame per camera: the sensor writes the image elsewhere
+            images[cam] = self._sensor(cam, raw, dst)
+        return images
 
-    def _sensor(self, cam: str, img: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    def _sensor(self, cam: str, img: NDArray[np.uint8],
+                dst: NDArray[np.uint8] | None = None) -> NDArray[np.uint8]:
+        """The render through the camera's sensor: round(gain * pixel + N(0, read_noise)), saturated.
+
+        OpenCV does the per-pixel work (5x numpy's time for a 640x480 frame); its generator is
+        seeded from the world's camera generator each frame, so frames stay reproducible.
+        """
         c = self.config.cameras[cam]
+        if dst is None:
+            dst = np.empty_like(img)
         if c.read_noise <= 0 and c.gain_jitter <= 0:
-            return img.copy()
+            np.copyto(dst, img)
+            return dst
         rng = self._camera_rng
         g = 1.0 + c.gain_jitter * float(np.clip(rng.standard_normal(), -3, 3))
-        f = img.astype(np.float32) * np.float32(g)
+        h, w, ch = img.shape
+        flat = img.reshape(h, w * ch)  # one channel: cv2 draws noise for every value
+        noise = np.zeros(flat.shape, np.float32)
         if c.read_noise > 0:
-            f += rng.standard_normal(img.shape, dtype=np.float32) * np.float32(c.read_noise)
-        return np.clip(f + 0.5, 0, 255).astype(np.uint8)
+            cv2.setRNGSeed(int(rng.integers(2**31 - 1)))
+            cv2.randn(noise, 0.0, float(c.read_noise))
+        scaled = cv2.multiply(flat, g, dtype=cv2.CV_32F)
+        cv2.add(scaled, noise, dst=dst.reshape(h, w * ch), dtype=cv2.CV_8U)
+        return dst
 
     def seed_noise(self, seed: int | Sequence[int]) -> None:
         """Restart the camera noise and the light's drift from ``seed``, lights included: an
