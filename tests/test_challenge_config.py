@@ -3,6 +3,7 @@ and the play scene (and its fingerprint) is untouched by them."""
 
 from __future__ import annotations
 
+import re
 import tomllib
 from importlib import resources
 
@@ -76,7 +77,13 @@ def test_wrong_scene_for_a_task_is_an_error() -> None:
     (lambda d: d["wipe-board"]["wipe"].update(success_fraction=1.5), "success_fraction: must be at most 1"),
     (lambda d: d["wipe-board"]["wipe"].update(marks=2.5), "wipe-board.wipe.marks: must be an integer"),
     (lambda d: d["open-cabinet"]["cabinet"]["placement"].update(x=[0.7, 0.6]),
-     "open-cabinet.cabinet.placement.x: lower bound 0.7 exceeds upper bound 0.6"),
+     "open-cabinet.cabinet.placement.x: must be [low, high] with low <= high, got [0.7, 0.6]"),
+    (lambda d: d["insert-pod"]["pod"].update(radius=float("nan")), "insert-pod.pod.radius: must be finite"),
+    (lambda d: d["insert-pod"]["pod"].update(machine_size=[0.1, -0.1, 0.1]),
+     "insert-pod.pod.machine_size[1]: must be > 0"),
+    (lambda d: d["wipe-board"]["wipe"].update(board_color=[1.2, 0, 0]),
+     "wipe-board.wipe.board_color: colour components must be in [0, 1]"),
+    (lambda d: d["insert-pod"].update(cameras=[]), "insert-pod.cameras: must be a table"),
     (lambda d: d["wipe-board"]["wipe"].pop("board"), "wipe-board.wipe.board: missing required field"),
     (lambda d: d.update(juggle={}), "juggle: unknown section"),
 ])
@@ -84,7 +91,7 @@ def test_bad_fields_are_named(edit, message: str) -> None:
     d = _data()
     edit(d)
     task = next((t for t in CHALLENGE_TASK_NAMES if t in message), "wipe-board")
-    with pytest.raises(ConfigError, match=message.replace("(", r"\(")):
+    with pytest.raises(ConfigError, match=re.escape(message)):
         parse_challenge(d, task)
 
 

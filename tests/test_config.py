@@ -37,6 +37,11 @@ def test_default_config_reproduces_the_play_setup():
         (lambda d: d["table"].__setitem__("color", [2, 0, 0]), "table.color"),
         (lambda d: d["sim"].__setitem__("control_hz", 0), "sim.control_hz"),
         (lambda d: d["variants"].__setitem__("x", {"fruit": "bowl"}), "variants.x.fruit"),
+        (lambda d: d["shelf"].__setitem__("y_range", [0.3, 0.3]),
+         "shelf.y_range: must be [low, high] with low < high"),
+        (lambda d: d["placement"].__setitem__("yaw_range", [10, -10]),
+         "placement.yaw_range: must be [low, high] with low <= high"),
+        (lambda d: d["placement"].__setitem__("distractors", -1), "placement.distractors: must be >= 0"),
     ],
 )
 def test_bad_config_names_the_field(mutate, message):
@@ -71,3 +76,13 @@ def test_fingerprint_names_the_world_not_the_roles():
     d = _default()
     d["cameras"]["left"]["fovy"] = 55.0
     assert parse_config(d).fingerprint() != cfg.fingerprint()
+
+
+def test_a_placement_range_may_be_a_single_value():
+    """Objects are drawn from regions and the yaw range, so [v, v] fixes the value; the shelf's
+    extent is a size and must not be empty (above)."""
+    d = _default()
+    d["placement"]["yaw_range"] = [0.0, 0.0]
+    d["placement"]["regions"]["table"]["x"] = [0.4, 0.4]
+    cfg = parse_config(d)
+    assert cfg.yaw_range == (0.0, 0.0) and cfg.regions["table"].x == (0.4, 0.4)

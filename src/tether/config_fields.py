@@ -4,6 +4,8 @@ the field by its dotted path, e.g. ``objects.bowl.mass: must be > 0, got -1.0``.
 from __future__ import annotations
 
 import math
+import tomllib
+from pathlib import Path
 from typing import Any
 
 from tether.errors import ConfigError
@@ -44,7 +46,57 @@ def number(v: Any, path: str, *, positive: bool = False, lo: float | None = None
     return v
 
 
+def integer(v: Any, path: str, *, lo: int | None = None) -> int:
+    """An int (booleans, which TOML keeps apart, refused; so are floats such as 2.0)."""
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ConfigError(f"{path}: must be an integer, got {v!r}")
+    if lo is not None and v < lo:
+        raise ConfigError(f"{path}: must be >= {lo}, got {v}")
+    return v
+
+
+def vector(v: Any, n: int, path: str, *, positive: bool = False) -> tuple[float, ...]:
+    """A list of exactly ``n`` finite numbers; an element's error names its index (``home[3]``)."""
+    if not isinstance(v, list | tuple) or len(v) != n:
+        raise ConfigError(f"{path}: must be a list of {n} numbers, got {v!r}")
+    return tuple(number(x, f"{path}[{i}]", positive=positive) for i, x in enumerate(v))
+
+
+def interval(v: Any, path: str, *, allow_point: bool = False) -> tuple[float, float]:
+    """``[low, high]``. An extent (a surface's x, a shelf's width) must have ``low < high``; a range
+    values are drawn from may be a single value (``allow_point``: a fixed yaw is ``[0, 0]``)."""
+    lo, hi = vector(v, 2, path)
+    if lo > hi or (lo == hi and not allow_point):
+        op = "<=" if allow_point else "<"
+        raise ConfigError(f"{path}: must be [low, high] with low {op} high, got [{lo}, {hi}]")
+    return lo, hi
+
+
+def color(v: Any, path: str) -> tuple[float, float, float]:
+    """An RGB colour, each component in [0, 1]."""
+    r, g, b = vector(v, 3, path)
+    if any(x < 0 or x > 1 for x in (r, g, b)):
+        raise ConfigError(f"{path}: colour components must be in [0, 1], got {[r, g, b]}")
+    return r, g, b
+
+
 def choice(v: Any, options: tuple[str, ...], path: str) -> str:
     if v not in options:
         raise ConfigError(f"{path}: must be one of {', '.join(options)}; got {v!r}")
     return str(v)
+
+
+def parse_toml(text: str, source: str) -> dict[str, Any]:
+    """A TOML document; a syntax error names ``source`` (the file, or ``<tether>/NAME``)."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
+
+
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """The TOML file at ``path``; ``what`` names it when it is missing (``cell config not found: ...``)."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"{what} not found: {p}")
+    return parse_toml(p.read_text(), str(p))

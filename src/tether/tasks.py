@@ -10,11 +10,11 @@ predicates, a person at a real cell).
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from tether.config_fields import read_toml
 from tether.errors import ConfigError
 
 AbstractState = tuple[tuple[str, str], ...]  # sorted (role, location) pairs
@@ -100,12 +100,7 @@ class TaskLibrary:
     @classmethod
     def from_toml(cls, path: str | Path) -> TaskLibrary:
         p = Path(path)
-        if not p.is_file():
-            raise ConfigError(f"task library not found: {p}")
-        try:
-            data = tomllib.loads(p.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
+        data = read_toml(p, "task library")
         tasks = data.get("tasks")
         if not isinstance(tasks, dict) or not tasks:
             raise ConfigError(f"{p}: [tasks] must define at least one task")

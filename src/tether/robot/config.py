@@ -8,7 +8,6 @@ the offending field (``robot.home: must be a list of 7 numbers``), as the scene 
 from __future__ import annotations
 
 import ipaddress
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,10 +15,14 @@ from typing import Any
 import numpy as np
 
 from tether.config_fields import choice as _choice
+from tether.config_fields import integer as _int
+from tether.config_fields import interval as _interval
 from tether.config_fields import number as _num
+from tether.config_fields import read_toml
 from tether.config_fields import required as _req
 from tether.config_fields import table as _table
 from tether.config_fields import unknown as _unknown
+from tether.config_fields import vector as _vec
 from tether.errors import ConfigError
 from tether.perception.cell import CellLayout, Surface
 from tether.world import Workspace
@@ -116,18 +119,6 @@ class CellConfig:
 # --- parsing helpers ---------------------------------------------------------------------------
 
 
-def _int(v: Any, path: str, lo: int = 1) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-        raise ConfigError(f"{path}: must be an integer >= {lo}, got {v!r}")
-    return v
-
-
-def _vec(v: Any, n: int, path: str, *, positive: bool = False) -> tuple[float, ...]:
-    if not isinstance(v, list | tuple) or len(v) != n:
-        raise ConfigError(f"{path}: must be a list of {n} numbers, got {v!r}")
-    return tuple(_num(x, f"{path}[{i}]", positive=positive) for i, x in enumerate(v))
-
-
 def _scalar_or_vec(v: Any, n: int, path: str) -> tuple[float, ...]:
     if isinstance(v, int | float) and not isinstance(v, bool):
         return (_num(v, path, positive=True),) * n
@@ -139,13 +130,6 @@ def _path(v: Any, base: Path, what: str) -> Path:
         raise ConfigError(f"{what}: must be a file path, got {v!r}")
     p = Path(v).expanduser()
     return p if p.is_absolute() else base / p
-
-
-def _range(v: Any, path: str) -> tuple[float, float]:
-    lo, hi = _vec(v, 2, path)
-    if lo >= hi:
-        raise ConfigError(f"{path}: must be [low, high] with low < high, got {list(v)}")
-    return lo, hi
 
 
 def _parse_layout(d: dict[str, Any], workspace: Workspace) -> CellLayout:
@@ -177,11 +161,11 @@ def _parse_layout(d: dict[str, Any], workspace: Workspace) -> CellLayout:
         if surfaces and z < surfaces[-1].z:
             raise ConfigError(f"{sp}.z: surfaces are listed lowest first; {z} m is below "
                               f"{surfaces[-1].name!r} at {surfaces[-1].z} m")
-        surfaces.append(Surface(name, z, _range(_req(s, "x", sp), f"{sp}.x"),
-                                _range(_req(s, "y", sp), f"{sp}.y")))
+        surfaces.append(Surface(name, z, _interval(_req(s, "x", sp), f"{sp}.x"),
+                                _interval(_req(s, "y", sp), f"{sp}.y")))
     reach = []
     for axis, key in enumerate(("reach_x", "reach_y")):
-        r = _range(_req(d, key, p), f"{p}.{key}")
+        r = _interval(_req(d, key, p), f"{p}.{key}")
         if r[0] < lo[axis] or r[1] > hi[axis]:
             raise ConfigError(f"{p}.{key}: {list(r)} reaches beyond the workspace "
                               f"[{lo[axis]}, {hi[axis]}] (workspace.min/max[{axis}])")
@@ -273,7 +257,8 @@ def _parse_camera(name: str, d: Any, base: Path) -> CameraConfig:
     d = _table(d, p)
     _unknown(d, {"driver", "serial", "playback", "source", "width", "height", "fps", "intrinsics"}, p)
     driver = _choice(_req(d, "driver", p), CAMERA_DRIVERS, f"{p}.driver")
-    width, height = _int(_req(d, "width", p), f"{p}.width", 16), _int(_req(d, "height", p), f"{p}.height", 16)
+    width = _int(_req(d, "width", p), f"{p}.width", lo=16)
+    height = _int(_req(d, "height", p), f"{p}.height", lo=16)
     if width % 2 or height % 2:
         raise ConfigError(f"{p}: width and height must be even (video encoding), got {width}x{height}")
     serial = d.get("serial")
@@ -307,7 +292,7 @@ def _parse_camera(name: str, d: Any, base: Path) -> CameraConfig:
         driver=driver,
         width=width,
         height=height,
-        fps=_int(d.get("fps", 30), f"{p}.fps"),
+        fps=_int(d.get("fps", 30), f"{p}.fps", lo=1),
         serial=serial,
         playback=playback,
         source=source,
@@ -374,7 +359,7 @@ def parse_cell_config(data: dict[str, Any], source: str = "<dict>", base: Path |
 
     ctl = _table(data.get("control", {}), "control")
     _unknown(ctl, {"hz", "sync_tolerance"}, "control")
-    hz = _int(ctl.get("hz", 15), "control.hz")
+    hz = _int(ctl.get("hz", 15), "control.hz", lo=1)
     tol = _num(ctl.get("sync_tolerance", 0.02), "control.sync_tolerance", positive=True)
 
     library = None
@@ -400,13 +385,7 @@ def parse_cell_config(data: dict[str, Any], source: str = "<dict>", base: Path |
 def load_cell_config(path: str | Path) -> CellConfig:
     """Load and validate a cell file; paths inside it are relative to the file."""
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"cell config not found: {p}")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
-    return parse_cell_config(data, source=str(p), base=p.resolve().parent)
+    return parse_cell_config(read_toml(p, "cell config"), source=str(p), base=p.resolve().parent)
 
 
 EXAMPLE_CELL = """\

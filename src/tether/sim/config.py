@@ -8,16 +8,21 @@ from __future__ import annotations
 
 import hashlib
 import json
-import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from tether.config_fields import choice as _choice
+from tether.config_fields import color as _color
+from tether.config_fields import integer as _int
+from tether.config_fields import interval as _interval
 from tether.config_fields import number as _num
+from tether.config_fields import parse_toml, read_toml
+from tether.config_fields import required as _req
 from tether.config_fields import table as _table
 from tether.config_fields import unknown as _unknown
+from tether.config_fields import vector as _vec
 from tether.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -182,43 +187,7 @@ class SceneConfig:
         )
 
 
-# --- parsing helpers ---------------------------------------------------------------------------
-
-
-def _get(d: dict[str, Any], key: str, path: str, default: Any = ...) -> Any:
-    if key in d:
-        return d[key]
-    if default is ...:
-        raise ConfigError(f"{path}.{key}: missing required field")
-    return default
-
-
-def _int(v: Any, path: str, *, lo: int = 0) -> int:
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise ConfigError(f"{path}: must be an integer, got {v!r}")
-    if v < lo:
-        raise ConfigError(f"{path}: must be >= {lo}, got {v}")
-    return v
-
-
-def _vec(v: Any, n: int, path: str) -> tuple[float, ...]:
-    if not isinstance(v, list | tuple) or len(v) != n:
-        raise ConfigError(f"{path}: must be a list of {n} numbers, got {v!r}")
-    return tuple(_num(x, f"{path}[{i}]") for i, x in enumerate(v))
-
-
-def _range(v: Any, path: str) -> tuple[float, float]:
-    lo, hi = _vec(v, 2, path)
-    if lo > hi:
-        raise ConfigError(f"{path}: lower bound {lo} exceeds upper bound {hi}")
-    return lo, hi
-
-
-def _color(v: Any, path: str) -> tuple[float, float, float]:
-    c = _vec(v, 3, path)
-    if any(x < 0 or x > 1 for x in c):
-        raise ConfigError(f"{path}: colour components must be in [0, 1], got {list(c)}")
-    return c  # type: ignore[return-value]
+# --- parsing ---------------------------------------------------------------------------------
 
 
 def _parse_object(name: str, d: dict[str, Any]) -> ObjectConfig:
@@ -229,9 +198,9 @@ def _parse_object(name: str, d: dict[str, Any]) -> ObjectConfig:
         {"kind", "role", "radius", "height", "mass", "color", "texture", "bottom_radius"},
         p,
     )
-    kind = _choice(_get(d, "kind", p), OBJECT_KINDS, f"{p}.kind")
-    radius = _num(_get(d, "radius", p), f"{p}.radius", positive=True)
-    height = _num(_get(d, "height", p), f"{p}.height", positive=True)
+    kind = _choice(_req(d, "kind", p), OBJECT_KINDS, f"{p}.kind")
+    radius = _num(_req(d, "radius", p), f"{p}.radius", positive=True)
+    height = _num(_req(d, "height", p), f"{p}.height", positive=True)
     bottom = _num(d.get("bottom_radius", radius), f"{p}.bottom_radius", positive=True)
     if kind in ("bowl", "basket", "cup") and bottom > radius:
         raise ConfigError(f"{p}.bottom_radius: must not exceed radius ({bottom} > {radius})")
@@ -240,11 +209,11 @@ def _parse_object(name: str, d: dict[str, Any]) -> ObjectConfig:
     return ObjectConfig(
         name=name,
         kind=kind,
-        role=_choice(_get(d, "role", p), ROLES, f"{p}.role"),
+        role=_choice(_req(d, "role", p), ROLES, f"{p}.role"),
         radius=radius,
         height=height,
-        mass=_num(_get(d, "mass", p), f"{p}.mass", positive=True),
-        color=_color(_get(d, "color", p), f"{p}.color"),
+        mass=_num(_req(d, "mass", p), f"{p}.mass", positive=True),
+        color=_color(_req(d, "color", p), f"{p}.color"),
         texture=_choice(d.get("texture", "noise"), TEXTURES, f"{p}.texture"),
         bottom_radius=bottom,
     )
@@ -255,17 +224,17 @@ def _parse_camera(name: str, d: dict[str, Any]) -> CameraConfig:
     d = _table(d, p)
     _unknown(d, {"position", "look_at", "fovy", "width", "height", "mount", "read_noise", "gain_jitter"}, p)
     mount = _choice(d.get("mount", "world"), ("world", "hand"), f"{p}.mount")
-    width = _int(_get(d, "width", p), f"{p}.width", lo=16)
-    height = _int(_get(d, "height", p), f"{p}.height", lo=16)
+    width = _int(_req(d, "width", p), f"{p}.width", lo=16)
+    height = _int(_req(d, "height", p), f"{p}.height", lo=16)
     if width % 2 or height % 2:
         raise ConfigError(f"{p}: width and height must be even (video encoding), got {width}x{height}")
-    fovy = _num(_get(d, "fovy", p), f"{p}.fovy", positive=True)
+    fovy = _num(_req(d, "fovy", p), f"{p}.fovy", positive=True)
     if fovy >= 170:
         raise ConfigError(f"{p}.fovy: must be < 170 degrees, got {fovy}")
     look_at = None
     if mount == "world":
-        look_at = _vec(_get(d, "look_at", p), 3, f"{p}.look_at")
-    pos = _vec(_get(d, "position", p), 3, f"{p}.position")
+        look_at = _vec(_req(d, "look_at", p), 3, f"{p}.look_at")
+    pos = _vec(_req(d, "position", p), 3, f"{p}.position")
     if look_at is not None and max(abs(a - b) for a, b in zip(pos, look_at, strict=True)) < 1e-6:
         raise ConfigError(f"{p}.look_at: must differ from position")
     return CameraConfig(
@@ -290,44 +259,44 @@ def parse_config(data: dict[str, Any], source: str = "<dict>") -> SceneConfig:
          "lighting", "charuco"},
         "<root>",
     )
-    sim = _table(_get(data, "sim", "<root>"), "sim")
-    control_hz = _int(_get(sim, "control_hz", "sim"), "sim.control_hz", lo=1)
-    substeps = _int(_get(sim, "physics_substeps", "sim"), "sim.physics_substeps", lo=1)
+    sim = _table(_req(data, "sim", "<root>"), "sim")
+    control_hz = _int(_req(sim, "control_hz", "sim"), "sim.control_hz", lo=1)
+    substeps = _int(_req(sim, "physics_substeps", "sim"), "sim.physics_substeps", lo=1)
     settle = _num(sim.get("settle_seconds", 0.4), "sim.settle_seconds", lo=0.0)
 
-    ws = _table(_get(data, "workspace", "<root>"), "workspace")
-    wmin = _vec(_get(ws, "min", "workspace"), 3, "workspace.min")
-    wmax = _vec(_get(ws, "max", "workspace"), 3, "workspace.max")
+    ws = _table(_req(data, "workspace", "<root>"), "workspace")
+    wmin = _vec(_req(ws, "min", "workspace"), 3, "workspace.min")
+    wmax = _vec(_req(ws, "max", "workspace"), 3, "workspace.max")
     for i, (a, b) in enumerate(zip(wmin, wmax, strict=True)):
         if a >= b:
             raise ConfigError(f"workspace.min[{i}]: must be below workspace.max[{i}] ({a} >= {b})")
 
-    t = _table(_get(data, "table", "<root>"), "table")
+    t = _table(_req(data, "table", "<root>"), "table")
     table = TableConfig(
-        center=_vec(_get(t, "center", "table"), 2, "table.center"),  # type: ignore[arg-type]
-        size=_vec(_get(t, "size", "table"), 2, "table.size"),  # type: ignore[arg-type]
-        color=_color(_get(t, "color", "table"), "table.color"),
+        center=_vec(_req(t, "center", "table"), 2, "table.center"),  # type: ignore[arg-type]
+        size=_vec(_req(t, "size", "table"), 2, "table.size"),  # type: ignore[arg-type]
+        color=_color(_req(t, "color", "table"), "table.color"),
         texture=_choice(t.get("texture", "noise"), TEXTURES, "table.texture"),
     )
     if min(table.size) <= 0:
         raise ConfigError(f"table.size: must be positive, got {list(table.size)}")
 
-    s = _table(_get(data, "shelf", "<root>"), "shelf")
-    boards = _range(_get(s, "board_heights", "shelf"), "shelf.board_heights")
+    s = _table(_req(data, "shelf", "<root>"), "shelf")
+    boards = _interval(_req(s, "board_heights", "shelf"), "shelf.board_heights")
     shelf = ShelfConfig(
-        front_x=_num(_get(s, "front_x", "shelf"), "shelf.front_x"),
-        depth=_num(_get(s, "depth", "shelf"), "shelf.depth", positive=True),
-        y_range=_range(_get(s, "y_range", "shelf"), "shelf.y_range"),
+        front_x=_num(_req(s, "front_x", "shelf"), "shelf.front_x"),
+        depth=_num(_req(s, "depth", "shelf"), "shelf.depth", positive=True),
+        y_range=_interval(_req(s, "y_range", "shelf"), "shelf.y_range"),
         board_heights=boards,
-        board_thickness=_num(_get(s, "board_thickness", "shelf"), "shelf.board_thickness", positive=True),
-        color=_color(_get(s, "color", "shelf"), "shelf.color"),
+        board_thickness=_num(_req(s, "board_thickness", "shelf"), "shelf.board_thickness", positive=True),
+        color=_color(_req(s, "color", "shelf"), "shelf.color"),
         texture=_choice(s.get("texture", "noise"), TEXTURES, "shelf.texture"),
     )
     if boards[0] <= 0:
         raise ConfigError(f"shelf.board_heights[0]: must be above the table, got {boards[0]}")
 
-    pl = _table(_get(data, "placement", "<root>"), "placement")
-    regs = _table(_get(pl, "regions", "placement"), "placement.regions")
+    pl = _table(_req(data, "placement", "<root>"), "placement")
+    regs = _table(_req(pl, "regions", "placement"), "placement.regions")
     regions: dict[str, Region] = {}
     # the two surfaces are required; SURFACE_ROLE zones are optional
     for rname in ("table", "shelf", *(n for n in regs if n not in ("table", "shelf"))):
@@ -336,17 +305,19 @@ def parse_config(data: dict[str, Any], source: str = "<dict>") -> SceneConfig:
         if surface not in ("table", "shelf") or (role and role not in ROLES):
             raise ConfigError(f"{rp}: unknown region; expected table, shelf or SURFACE_ROLE with a role "
                               f"in {sorted(ROLES)}")
-        r = _table(_get(regs, rname, "placement.regions"), rp)
-        regions[rname] = Region(x=_range(_get(r, "x", rp), f"{rp}.x"), y=_range(_get(r, "y", rp), f"{rp}.y"))
+        r = _table(_req(regs, rname, "placement.regions"), rp)
+        # objects are drawn from a region: one of its sides may be a single value
+        regions[rname] = Region(x=_interval(_req(r, "x", rp), f"{rp}.x", allow_point=True),
+                                y=_interval(_req(r, "y", rp), f"{rp}.y", allow_point=True))
 
-    objs = _table(_get(data, "objects", "<root>"), "objects")
+    objs = _table(_req(data, "objects", "<root>"), "objects")
     objects = {name: _parse_object(name, od) for name, od in objs.items()}
     if not objects:
         raise ConfigError("objects: at least one object is required")
 
-    sc = _table(_get(data, "scene", "<root>"), "scene")
-    fruit = str(_get(sc, "fruit", "scene"))
-    container = str(_get(sc, "container", "scene"))
+    sc = _table(_req(data, "scene", "<root>"), "scene")
+    fruit = str(_req(sc, "fruit", "scene"))
+    container = str(_req(sc, "container", "scene"))
     for key, name, role in (("fruit", fruit, "fruit"), ("container", container, "container")):
         if name not in objects:
             raise ConfigError(f"scene.{key}: no object named {name!r} in [objects]")
@@ -365,7 +336,7 @@ def parse_config(data: dict[str, Any], source: str = "<dict>") -> SceneConfig:
                 raise ConfigError(f"{vp}.{role}: object {obj!r} has role {objects[obj].role!r}")
         variants[vname] = dict(vd)
 
-    cams = _table(_get(data, "cameras", "<root>"), "cameras")
+    cams = _table(_req(data, "cameras", "<root>"), "cameras")
     cameras = {name: _parse_camera(name, cd) for name, cd in cams.items()}
     static = [n for n, c in cameras.items() if c.mount == "world"]
     if len(static) < 2:
@@ -388,8 +359,8 @@ def parse_config(data: dict[str, Any], source: str = "<dict>") -> SceneConfig:
         shelf=shelf,
         regions=regions,
         min_separation=_num(pl.get("min_separation", 0.02), "placement.min_separation", lo=0.0),
-        yaw_range=_range(pl.get("yaw_range", [-180.0, 180.0]), "placement.yaw_range"),
-        distractors=_int(pl.get("distractors", 0), "placement.distractors"),
+        yaw_range=_interval(pl.get("yaw_range", [-180.0, 180.0]), "placement.yaw_range", allow_point=True),
+        distractors=_int(pl.get("distractors", 0), "placement.distractors", lo=0),
         objects=objects,
         fruit=fruit,
         container=container,
@@ -424,19 +395,14 @@ def _parse_charuco(d: dict[str, Any]) -> CharucoConfig:
                          _choice(d.get("mount", c.mount), CHARUCO_MOUNTS, f"{p}.mount"))
 
 
+def read_packaged_or_file(name: str, path: str | Path | None, what: str) -> tuple[dict[str, Any], str]:
+    """A parsed TOML and where it came from: ``path``, or the packaged ``configs/NAME`` when None."""
+    if path is None:
+        source = f"<tether>/{name}"
+        return parse_toml(resources.files("tether.sim.configs").joinpath(name).read_text(), source), source
+    return read_toml(path, what), str(Path(path))
+
+
 def load_config(path: str | Path | None = None) -> SceneConfig:
     """Load a scene config from a TOML file, or the packaged default when ``path`` is None."""
-    if path is None:
-        text = resources.files("tether.sim.configs").joinpath(DEFAULT_CONFIG).read_text()
-        source = f"<tether>/{DEFAULT_CONFIG}"
-    else:
-        p = Path(path)
-        if not p.is_file():
-            raise ConfigError(f"config file not found: {p}")
-        text = p.read_text()
-        source = str(p)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
-    return parse_config(data, source)
+    return parse_config(*read_packaged_or_file(DEFAULT_CONFIG, path, "config file"))

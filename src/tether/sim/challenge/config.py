@@ -9,16 +9,15 @@ closer for the coffee pod). Errors name the field: ``insert-pod.pod.radius: must
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 import typing
 from dataclasses import dataclass, field, replace
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from tether.config_fields import color, integer, interval, number, required, table, unknown, vector
 from tether.errors import ConfigError
 from tether.sim.challenge import CHALLENGE_TASK_NAMES
-from tether.sim.config import CameraConfig, SceneConfig, _parse_camera, load_config
+from tether.sim.config import CameraConfig, SceneConfig, _parse_camera, load_config, read_packaged_or_file
 
 CHALLENGE_CONFIG = "challenge.toml"
 Vec3 = tuple[float, float, float]
@@ -172,45 +171,28 @@ class ChallengeConfig:
 # --- parsing ---------------------------------------------------------------------------------------
 
 
-def _number(v: Any, path: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ConfigError(f"{path}: must be a number, got {v!r}")
-    return float(v)
-
-
 def _convert(v: Any, hint: Any, path: str) -> Any:
     if hint is float:
-        return _number(v, path)
+        return number(v, path)
     if hint is int:
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise ConfigError(f"{path}: must be an integer, got {v!r}")
-        return v
+        return integer(v, path)
     if hint is Placement:
         return _fill(Placement, v, path)
-    origin = typing.get_origin(hint)
-    if origin is tuple:
-        args = typing.get_args(hint)
-        if not isinstance(v, list | tuple) or len(v) != len(args):
-            raise ConfigError(f"{path}: must be a list of {len(args)} numbers, got {v!r}")
-        return tuple(_number(x, f"{path}[{i}]") for i, x in enumerate(v))
+    if typing.get_origin(hint) is tuple:
+        return vector(v, len(typing.get_args(hint)), path)
     raise ConfigError(f"{path}: unsupported field type {hint}")  # pragma: no cover - a coding error
 
 
 def _fill(cls: type, d: Any, path: str) -> Any:
     """Build dataclass ``cls`` from a TOML table: known fields only, typed, defaults kept."""
-    if not isinstance(d, dict):
-        raise ConfigError(f"{path}: must be a table, got {type(d).__name__}")
+    d = table(d, path)
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
-    extra = sorted(set(d) - set(fields))
-    if extra:
-        raise ConfigError(f"{path}.{extra[0]}: unknown field (allowed: {', '.join(sorted(fields))})")
+    unknown(d, set(fields), path)
     kwargs = {}
     for name, f in fields.items():
-        if name in d:
-            kwargs[name] = _convert(d[name], hints[name], f"{path}.{name}")
-        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-            raise ConfigError(f"{path}.{name}: missing required field")
+        if name in d or (f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING):
+            kwargs[name] = _convert(required(d, name, path), hints[name], f"{path}.{name}")
     obj = cls(**kwargs)
     _check(obj, path)
     return obj
@@ -223,18 +205,14 @@ def _check(obj: Any, path: str) -> None:
     """Sizes positive, ranges ordered, colours in [0, 1], fractions in (0, 1]."""
     for f in dataclasses.fields(obj):
         v, p = getattr(obj, f.name), f"{path}.{f.name}"
-        if isinstance(obj, Placement):
-            if v[0] > v[1]:
-                raise ConfigError(f"{p}: lower bound {v[0]} exceeds upper bound {v[1]}")
-            continue
-        if f.name.endswith("color"):
-            if any(c < 0 or c > 1 for c in v):
-                raise ConfigError(f"{p}: colour components must be in [0, 1], got {list(v)}")
-            continue
-        if isinstance(v, float | int) and f.name not in _SIGNED and v <= 0:
+        if isinstance(obj, Placement):  # drawn from: a range may be a single value (a fixed yaw)
+            interval(v, p, allow_point=True)
+        elif f.name.endswith("color"):
+            color(v, p)
+        elif isinstance(v, float | int) and f.name not in _SIGNED and v <= 0:
             raise ConfigError(f"{p}: must be > 0, got {v}")
-        if isinstance(v, tuple) and all(isinstance(x, float) for x in v) and any(x <= 0 for x in v):
-            raise ConfigError(f"{p}: every value must be > 0, got {list(v)}")
+        elif isinstance(v, tuple) and all(isinstance(x, float) for x in v):
+            vector(v, len(v), p, positive=True)
     if isinstance(obj, WipeConfig) and obj.success_fraction > 1:
         raise ConfigError(f"{path}.success_fraction: must be at most 1, got {obj.success_fraction}")
     if isinstance(obj, TapeConfig) and obj.inner_radius >= obj.outer_radius:
@@ -257,43 +235,25 @@ def parse_challenge(data: dict[str, Any], task: str) -> tuple[ChallengeConfig, d
     if not isinstance(sec, dict):
         raise ConfigError(f"{task}: missing section [{task}]")
     key, cls = _FIXTURES[task]
-    allowed = {key, "cameras"}
-    bad = sorted(set(sec) - allowed)
-    if bad:
-        raise ConfigError(f"{task}.{bad[0]}: unknown field (allowed: {', '.join(sorted(allowed))})")
+    unknown(sec, {key, "cameras"}, task)
     fixtures = _fill(cls, sec.get(key), f"{task}.{key}")
-    cams = sec.get("cameras", {})
-    if not isinstance(cams, dict):
-        raise ConfigError(f"{task}.cameras: must be a table")
+    cams = table(sec.get("cameras", {}), f"{task}.cameras")
     return ChallengeConfig(task, fixtures, clutter, tuple(sorted(cams))), cams
 
 
 def challenge_scene(task: str, base: SceneConfig | None = None,
                     path: str | Path | None = None) -> SceneConfig:
     """The scene of a challenge task: ``base`` (the default play world) plus the task's part."""
-    if path is None:
-        text = resources.files("tether.sim.configs").joinpath(CHALLENGE_CONFIG).read_text()
-        source = f"<tether>/{CHALLENGE_CONFIG}"
-    else:
-        p = Path(path)
-        if not p.is_file():
-            raise ConfigError(f"challenge config not found: {p}")
-        text, source = p.read_text(), str(p)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
+    data, source = read_packaged_or_file(CHALLENGE_CONFIG, path, "challenge config")
     cfg = base or load_config()
     part, cams = parse_challenge(data, task)
     cameras: dict[str, CameraConfig] = dict(cfg.cameras)
-    for name, table in cams.items():
+    for name, override in cams.items():
         if name not in cameras:
             raise ConfigError(f"{task}.cameras.{name}: the base scene has no camera {name!r}")
         old = dataclasses.asdict(cameras[name])
         merged = {k: v for k, v in old.items() if k != "name" and v is not None}
-        if not isinstance(table, dict):
-            raise ConfigError(f"{task}.cameras.{name}: must be a table")
-        merged.update(table)
+        merged.update(table(override, f"{task}.cameras.{name}"))
         cameras[name] = _parse_camera(name, merged)
     return replace(cfg, challenge=part, cameras=cameras, source=f"{cfg.source}+{source}[{task}]")
 
