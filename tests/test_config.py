@@ -32,6 +32,7 @@ def test_default_config_reproduces_the_play_setup():
         (lambda d: d["cameras"]["left"].__setitem__("width", 641), "cameras.left: width and height"),
         (lambda d: d["cameras"]["left"].pop("look_at"), "cameras.left.look_at: missing"),
         (lambda d: d["workspace"].__setitem__("min", [0, 0]), "workspace.min: must be a list of 3"),
+        (lambda d: d["workspace"].__setitem__("mn", [0, 0, 0]), "workspace.mn: unknown field"),
         (lambda d: d["scene"].__setitem__("fruit", "banana"), "scene.fruit: no object named"),
         (lambda d: d["objects"]["apple"].__setitem__("colour", [1, 0, 0]), "objects.apple.colour"),
         (lambda d: d["table"].__setitem__("color", [2, 0, 0]), "table.color"),

@@ -5,6 +5,7 @@ import re
 import pytest
 
 from tether.config_fields import (
+    box,
     choice,
     color,
     integer,
@@ -119,3 +120,18 @@ def test_toml_errors_name_the_file(tmp_path):
     p.write_text("tasks = \n")
     with pytest.raises(ConfigError, match=rf"^{re.escape(str(p))}: not valid TOML"):
         read_toml(str(p), "task library")
+
+
+def test_box_needs_each_min_below_its_max():
+    assert box({"min": [0, 0, 0], "max": [1, 1, 1]}, "workspace") == ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+    with pytest.raises(ConfigError, match=r"^workspace\.min\[2\]: must be below workspace\.max\[2\] "
+                       r"\(1\.0 >= 1\.0\)"):
+        box({"min": [0, 0, 1], "max": [1, 1, 1]}, "workspace")
+    with pytest.raises(ConfigError, match=r"^workspace\.mins: unknown field"):
+        box({"mins": [0, 0, 0], "min": [0, 0, 0], "max": [1, 1, 1]}, "workspace")
+    with pytest.raises(ConfigError, match=r"^workspace\.max: missing required field"):
+        box({"min": [0, 0, 0]}, "workspace")
+    with pytest.raises(ConfigError, match=r"^workspace\.min: must be a list of 3 numbers"):
+        box({"min": [0, 0], "max": [1, 1, 1]}, "workspace")
+    with pytest.raises(ConfigError, match=r"^workspace: must be a table"):
+        box([0, 1], "workspace")

@@ -80,6 +80,18 @@ def color(v: Any, path: str) -> tuple[float, float, float]:
     return r, g, b
 
 
+def box(d: Any, path: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """A table ``{min = [x, y, z], max = [x, y, z]}`` (a workspace), each min below its max."""
+    d = table(d, path)
+    unknown(d, {"min", "max"}, path)
+    lo = vector(required(d, "min", path), 3, f"{path}.min")
+    hi = vector(required(d, "max", path), 3, f"{path}.max")
+    for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
+        if a >= b:
+            raise ConfigError(f"{path}.min[{i}]: must be below {path}.max[{i}] ({a} >= {b})")
+    return lo, hi
+
+
 def choice(v: Any, options: tuple[str, ...], path: str) -> str:
     if v not in options:
         raise ConfigError(f"{path}: must be one of {', '.join(options)}; got {v!r}")

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from tether.config_fields import box as _box
 from tether.config_fields import choice as _choice
 from tether.config_fields import integer as _int
 from tether.config_fields import interval as _interval
@@ -326,15 +327,7 @@ def parse_cell_config(data: dict[str, Any], source: str = "<dict>", base: Path |
         _unknown(cal, {"file"}, "calibration")
         calibration = _path(_req(cal, "file", "calibration"), base, "calibration.file")
 
-    ws = _table(_req(data, "workspace", ""), "workspace")
-    _unknown(ws, {"min", "max"}, "workspace")
-    wmin = _vec(_req(ws, "min", "workspace"), 3, "workspace.min")
-    wmax = _vec(_req(ws, "max", "workspace"), 3, "workspace.max")
-    for i, (a, b) in enumerate(zip(wmin, wmax, strict=True)):
-        if a >= b:
-            raise ConfigError(f"workspace.min[{i}]: must be below workspace.max[{i}] ({a} >= {b})")
-
-    workspace = Workspace(wmin, wmax)
+    workspace = Workspace(*_box(_req(data, "workspace", ""), "workspace"))
     layout = _parse_layout(_table(data["layout"], "layout"), workspace) if "layout" in data else None
 
     lim = _table(data.get("limits", {}), "limits")

@@ -13,6 +13,7 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from tether.config_fields import box as _box
 from tether.config_fields import choice as _choice
 from tether.config_fields import color as _color
 from tether.config_fields import integer as _int
@@ -264,12 +265,7 @@ def parse_config(data: dict[str, Any], source: str = "<dict>") -> SceneConfig:
     substeps = _int(_req(sim, "physics_substeps", "sim"), "sim.physics_substeps", lo=1)
     settle = _num(sim.get("settle_seconds", 0.4), "sim.settle_seconds", lo=0.0)
 
-    ws = _table(_req(data, "workspace", "<root>"), "workspace")
-    wmin = _vec(_req(ws, "min", "workspace"), 3, "workspace.min")
-    wmax = _vec(_req(ws, "max", "workspace"), 3, "workspace.max")
-    for i, (a, b) in enumerate(zip(wmin, wmax, strict=True)):
-        if a >= b:
-            raise ConfigError(f"workspace.min[{i}]: must be below workspace.max[{i}] ({a} >= {b})")
+    wmin, wmax = _box(_req(data, "workspace", "<root>"), "workspace")
 
     t = _table(_req(data, "table", "<root>"), "table")
     table = TableConfig(
