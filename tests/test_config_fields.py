@@ -8,6 +8,7 @@ from tether.config_fields import (
     box,
     choice,
     color,
+    image_size,
     integer,
     interval,
     number,
@@ -135,3 +136,13 @@ def test_box_needs_each_min_below_its_max():
         box({"min": [0, 0], "max": [1, 1, 1]}, "workspace")
     with pytest.raises(ConfigError, match=r"^workspace: must be a table"):
         box([0, 1], "workspace")
+
+
+def test_image_size_is_even_and_at_least_16_pixels():
+    assert image_size({"width": 640, "height": 480}, "cameras.left") == (640, 480)
+    with pytest.raises(ConfigError, match=r"^cameras\.left: width and height must be even .*got 641x480"):
+        image_size({"width": 641, "height": 480}, "cameras.left")
+    with pytest.raises(ConfigError, match=r"^cameras\.left\.height: must be >= 16, got 8"):
+        image_size({"width": 640, "height": 8}, "cameras.left")
+    with pytest.raises(ConfigError, match=r"^cameras\.left\.width: missing required field"):
+        image_size({"height": 480}, "cameras.left")

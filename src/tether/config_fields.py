@@ -92,6 +92,15 @@ def box(d: Any, path: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
     return lo, hi
 
 
+def image_size(d: dict[str, Any], path: str) -> tuple[int, int]:
+    """A camera table's ``width`` and ``height``: at least 16 pixels and even (H.264 needs both)."""
+    width = integer(required(d, "width", path), f"{path}.width", lo=16)
+    height = integer(required(d, "height", path), f"{path}.height", lo=16)
+    if width % 2 or height % 2:
+        raise ConfigError(f"{path}: width and height must be even (video encoding), got {width}x{height}")
+    return width, height
+
+
 def choice(v: Any, options: tuple[str, ...], path: str) -> str:
     if v not in options:
         raise ConfigError(f"{path}: must be one of {', '.join(options)}; got {v!r}")

@@ -16,6 +16,7 @@ import numpy as np
 
 from tether.config_fields import box as _box
 from tether.config_fields import choice as _choice
+from tether.config_fields import image_size as _image_size
 from tether.config_fields import integer as _int
 from tether.config_fields import interval as _interval
 from tether.config_fields import number as _num
@@ -258,10 +259,7 @@ def _parse_camera(name: str, d: Any, base: Path) -> CameraConfig:
     d = _table(d, p)
     _unknown(d, {"driver", "serial", "playback", "source", "width", "height", "fps", "intrinsics"}, p)
     driver = _choice(_req(d, "driver", p), CAMERA_DRIVERS, f"{p}.driver")
-    width = _int(_req(d, "width", p), f"{p}.width", lo=16)
-    height = _int(_req(d, "height", p), f"{p}.height", lo=16)
-    if width % 2 or height % 2:
-        raise ConfigError(f"{p}: width and height must be even (video encoding), got {width}x{height}")
+    width, height = _image_size(d, p)
     serial = d.get("serial")
     if serial is not None and (not isinstance(serial, str) or not serial):
         raise ConfigError(f"{p}.serial: must be the device's serial number as a string, got {serial!r}")

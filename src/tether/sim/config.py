@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 from tether.config_fields import box as _box
 from tether.config_fields import choice as _choice
 from tether.config_fields import color as _color
+from tether.config_fields import image_size as _image_size
 from tether.config_fields import integer as _int
 from tether.config_fields import interval as _interval
 from tether.config_fields import number as _num
@@ -225,10 +226,7 @@ def _parse_camera(name: str, d: dict[str, Any]) -> CameraConfig:
     d = _table(d, p)
     _unknown(d, {"position", "look_at", "fovy", "width", "height", "mount", "read_noise", "gain_jitter"}, p)
     mount = _choice(d.get("mount", "world"), ("world", "hand"), f"{p}.mount")
-    width = _int(_req(d, "width", p), f"{p}.width", lo=16)
-    height = _int(_req(d, "height", p), f"{p}.height", lo=16)
-    if width % 2 or height % 2:
-        raise ConfigError(f"{p}: width and height must be even (video encoding), got {width}x{height}")
+    width, height = _image_size(d, p)
     fovy = _num(_req(d, "fovy", p), f"{p}.fovy", positive=True)
     if fovy >= 170:
         raise ConfigError(f"{p}.fovy: must be < 170 degrees, got {fovy}")
