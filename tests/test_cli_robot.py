@@ -100,6 +100,37 @@ def test_calibrate_refuses_what_it_cannot_do(tmp_path):
     assert r.exit_code == 2 and "x,y,z,roll,pitch,yaw" in " ".join(r.output.split())
 
 
+
+def test_every_calibrate_command_takes_the_same_board_options():
+    from typer.main import get_command
+
+    group = get_command(app).commands["calibrate"]
+    for name in ("board", "intrinsics", "extrinsics", "hand-eye"):
+        opts = {p.name: (p.opts, p.default) for p in group.commands[name].params}
+        assert opts["squares"] == (["--squares"], "6x4") and opts["square"] == (["--square"], 0.07)
+        assert opts["marker"] == (["--marker"], 0.052)
+        assert opts["dictionary"] == (["--dictionary"], "DICT_4X4_50")
+        assert "spec" not in opts
+
+
+@pytest.mark.parametrize("command", ["intrinsics", "extrinsics", "hand-eye"])
+def test_a_bad_board_is_refused_before_a_world_starts(command):
+    r = runner.invoke(app, ["calibrate", command, "--squares", "6by4"])
+    assert r.exit_code == 2
+    assert "--squares must be COLUMNSxROWS such as 6x4, got '6by4'" in " ".join(r.output.split())
+
+
+def test_board_options_reach_the_printed_board(tmp_path):
+    from imageio.v3 import imread
+
+    out = tmp_path / "board.png"
+    r = runner.invoke(app, ["calibrate", "board", "--out", str(out), "--squares", "5x3", "--square", "0.05",
+                            "--marker", "0.04", "--dictionary", "DICT_5X5_100"])
+    assert r.exit_code == 0, r.output
+    assert "print it at 25.0 x 15.0 cm" in " ".join(r.output.split())
+    h, w = imread(out).shape[:2]
+    assert abs(w / h - 5 / 3) < 0.01
+
 SCRIPT = """
 # episode 1: down, grasp, up, marked a success
 f x10

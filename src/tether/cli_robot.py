@@ -11,6 +11,8 @@ Heavy libraries load inside the commands.
 
 from __future__ import annotations
 
+import functools
+import inspect
 import json
 from collections.abc import Callable
 from contextlib import ExitStack
@@ -37,11 +39,17 @@ WorldConfigOpt = Annotated[Path | None, typer.Option(
     "--config", help="The world's config: a scene TOML for sim (default scene if left out), the cell "
     "TOML for franka (required).")]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")]
-# the board (the sim renders the same one): defaults are `tether calibrate board`'s
-SquaresOpt = Annotated[str, typer.Option("--squares", help="Columns x rows of squares.")]
-SquareOpt = Annotated[float, typer.Option("--square", help="Square side (m).")]
-MarkerOpt = Annotated[float, typer.Option("--marker", help="Marker side (m).")]
-DictOpt = Annotated[str, typer.Option("--dictionary", help="ArUco dictionary.")]
+CalibrationOutOpt = Annotated[Path | None, typer.Option("--out", help="Calibration file (default: the "
+                                                        "cell's).")]
+IntrinsicsOpt = Annotated[str, typer.Option("--intrinsics", help="file (from `tether calibrate intrinsics`) "
+                                            "or factory (RealSense)")]
+# the board (the sim renders the same one), one set of options and defaults for every calibrate command
+BOARD_OPTIONS = (
+    ("squares", Annotated[str, typer.Option("--squares", help="Columns x rows of squares.")], "6x4"),
+    ("square", Annotated[float, typer.Option("--square", help="Square side (m).")], 0.07),
+    ("marker", Annotated[float, typer.Option("--marker", help="Marker side (m).")], 0.052),
+    ("dictionary", Annotated[str, typer.Option("--dictionary", help="ArUco dictionary.")], "DICT_4X4_50"),
+)
 CamerasOpt = Annotated[list[str] | None, typer.Option("--camera", help="Camera to calibrate (repeat for "
                                                       "several; default: every static camera).")]
 
@@ -130,19 +138,40 @@ def _spec(squares: str, square: float, marker: float, dictionary: str) -> Any:
     return CharucoSpec((cols, rows), square, marker, dictionary)
 
 
+def _board_options(command: Callable[..., None]) -> Callable[..., None]:
+    """Give a calibrate command the board's options (``BOARD_OPTIONS``) where its ``spec`` parameter
+    stands; the command gets them as one ``CharucoSpec``. Typer reads the options from the
+    signature, so the four are defined once instead of in every command."""
+    sig = inspect.signature(command, eval_str=True)
+    kind = inspect.Parameter.POSITIONAL_OR_KEYWORD
+    board = [inspect.Parameter(name, kind, annotation=hint, default=default)
+             for name, hint, default in BOARD_OPTIONS]
+    params = [q for p in sig.parameters.values() for q in (board if p.name == "spec" else [p])]
+
+    @functools.wraps(command)
+    def run(**kwargs: Any) -> None:
+        try:
+            spec = _spec(*(kwargs.pop(name) for name, _, _ in BOARD_OPTIONS))
+        except TetherError as exc:
+            _fail(exc)
+            return
+        command(spec=spec, **kwargs)
+
+    run.__signature__ = sig.replace(parameters=params)  # type: ignore[attr-defined]
+    run.__annotations__ = {p.name: p.annotation for p in params}
+    return run
+
+
 @calibrate_app.command("board")
+@_board_options
 def calibrate_board(
     out: Annotated[Path, typer.Option("--out", help="PNG to print at the board's size.")],
-    squares: SquaresOpt = "6x4",
-    square: SquareOpt = 0.07,
-    marker: MarkerOpt = 0.052,
-    dictionary: DictOpt = "DICT_4X4_50",
+    spec: Any = None,  # the board's options: see _board_options
 ) -> None:
     """Write a printable ChArUco board (300 dpi)."""
     try:
         import cv2
 
-        spec = _spec(squares, square, marker, dictionary)
         cv2.imwrite(str(out), spec.image(pixels_per_metre=300 / 0.0254))
         w, h = spec.size
         _say(f"wrote {out}: print it at {w * 100:.1f} x {h * 100:.1f} cm")
@@ -316,8 +345,9 @@ def _table_board(world: str, spec: Any) -> Any:
 
 
 @calibrate_app.command("intrinsics")
+@_board_options
 def calibrate_intrinsics_cmd(
-    out: Annotated[Path | None, typer.Option("--out", help="Calibration file (default: the cell's).")] = None,
+    out: CalibrationOutOpt = None,
     world: WorldOpt = "sim",
     config: WorldConfigOpt = None,
     cameras: CamerasOpt = None,
@@ -325,10 +355,7 @@ def calibrate_intrinsics_cmd(
     distortion: Annotated[bool, typer.Option("--distortion/--no-distortion",
                                              help="Estimate lens distortion too.")] = True,
     seed: Annotated[int, typer.Option("--seed", help="sim: where the simulator holds the board.")] = 0,
-    squares: SquaresOpt = "6x4",
-    square: SquareOpt = 0.07,
-    marker: MarkerOpt = 0.052,
-    dictionary: DictOpt = "DICT_4X4_50",
+    spec: Any = None,  # the board's options: see _board_options
     as_json: JsonOpt = False,
 ) -> None:
     """Each camera's K (and distortion) from views of the ChArUco board held at many tilts.
@@ -340,7 +367,6 @@ def calibrate_intrinsics_cmd(
 
         _check_world(world, config)
         target = _out_file(out, world, config)
-        spec = _spec(squares, square, marker, dictionary)
         with ExitStack() as stack:
             w, scene, board = _board_world(stack, world, config, _table_board(world, spec),
                                            **({"seed": seed} if world == "sim" else {}))
@@ -352,20 +378,17 @@ def calibrate_intrinsics_cmd(
 
 
 @calibrate_app.command("extrinsics")
+@_board_options
 def calibrate_extrinsics_cmd(
-    out: Annotated[Path | None, typer.Option("--out", help="Calibration file (default: the cell's).")] = None,
+    out: CalibrationOutOpt = None,
     world: WorldOpt = "sim",
     config: WorldConfigOpt = None,
     cameras: CamerasOpt = None,
     board_pose: Annotated[list[str] | None, typer.Option(
         "--board-pose", help="x,y,z,roll,pitch,yaw (m, deg) of the board frame (its origin corner, z "
         "into the board) in the robot base frame; repeat for several placements.")] = None,
-    intrinsics_from: Annotated[str, typer.Option("--intrinsics", help="file (from `tether calibrate "
-                                                 "intrinsics`) or factory (RealSense)")] = "file",
-    squares: SquaresOpt = "6x4",
-    square: SquareOpt = 0.07,
-    marker: MarkerOpt = 0.052,
-    dictionary: DictOpt = "DICT_4X4_50",
+    intrinsics_from: IntrinsicsOpt = "file",
+    spec: Any = None,  # the board's options: see _board_options
     as_json: JsonOpt = False,
 ) -> None:
     """Each camera's pose in the robot base frame from the board lying at known poses."""
@@ -374,7 +397,6 @@ def calibrate_extrinsics_cmd(
 
         _check_world(world, config)
         target = _out_file(out, world, config)
-        spec = _spec(squares, square, marker, dictionary)
         if not board_pose and world == "franka":
             raise TetherError("--board-pose is required with --world franka (where the board lies)")
         poses = [_parse_pose(p) for p in (board_pose or SIM_BOARD_POSES)]
@@ -389,8 +411,9 @@ def calibrate_extrinsics_cmd(
 
 
 @calibrate_app.command("hand-eye")
+@_board_options
 def calibrate_hand_eye_cmd(
-    out: Annotated[Path | None, typer.Option("--out", help="Calibration file (default: the cell's).")] = None,
+    out: CalibrationOutOpt = None,
     world: WorldOpt = "sim",
     config: WorldConfigOpt = None,
     cameras: CamerasOpt = None,
@@ -399,11 +422,8 @@ def calibrate_hand_eye_cmd(
         "0.45,0,0.30"),
     tilt: Annotated[float, typer.Option("--tilt", help="Largest tilt of the gripper (deg).")] = 20.0,
     seed: Annotated[int, typer.Option("--seed", help="Which poses.")] = 0,
-    intrinsics_from: Annotated[str, typer.Option("--intrinsics", help="file or factory")] = "file",
-    squares: SquaresOpt = "6x4",
-    square: SquareOpt = 0.07,
-    marker: MarkerOpt = 0.052,
-    dictionary: DictOpt = "DICT_4X4_50",
+    intrinsics_from: IntrinsicsOpt = "file",
+    spec: Any = None,  # the board's options: see _board_options
     as_json: JsonOpt = False,
 ) -> None:
     """Each static camera's pose from the board held by the gripper, the arm moving it through
@@ -413,7 +433,6 @@ def calibrate_hand_eye_cmd(
 
         _check_world(world, config)
         target = _out_file(out, world, config)
-        spec = _spec(squares, square, marker, dictionary)
         width, height = spec.size
         held = None
         if world == "sim":
