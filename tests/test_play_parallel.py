@@ -13,23 +13,15 @@ from pathlib import Path
 
 import pytest
 
+from conftest import PLAY_LIBRARY
 from ray_helpers import start_local_ray
 from tether.data import EpisodeDataset
 from tether.errors import ConfigError
 from tether.play.config import PlayConfig, check_or_save
 from tether.play.record import LOG_NAME, read_log
 
-LIB = """
-[tasks.pineapple-table-bowl]
-instruction = "pick up the pineapple from the table and place it in the bowl"
-preconditions = { fruit = "table", container = "table" }
-effects = { fruit = "bowl" }
-
-[tasks.pineapple-bowl-table]
-instruction = "pick up the pineapple from the bowl and place it on the table"
-preconditions = { fruit = "bowl", container = "table" }
-effects = { fruit = "table" }
-
+# conftest's two fruit tasks and one that moves the container
+LIB = PLAY_LIBRARY + """
 [tasks.bowl-table-shelf]
 instruction = "pick up the bowl from the table and place it on the shelf"
 preconditions = { container = "table" }
