@@ -493,7 +493,9 @@ class PlayDriver:
         on_attempt: Callable[[AttemptRecord, PlayStats], None] | None = None,
         log: Callable[[str], None] | None = None,
     ) -> None:
-        self.t_start = time.perf_counter()
+        # rates are over real time (time.time), start to end: a pause of the (virtual) machine
+        # counts, which the monotonic clock was seen to miss
+        self.t_start = time.time()
         self.cfg = config
         self.out = Path(config.out)
         self.on_attempt = on_attempt
@@ -606,9 +608,10 @@ class PlayDriver:
             ep.success = rec.verdict  # None: unjudged, neither a success nor a failure
             ep.metadata["play"] = rec.to_json()
             rec = replace(rec, episode=self.play_ds.append(ep))
-        now = time.perf_counter()
+        done = time.perf_counter()
+        now = time.time()
         rec = replace(rec, wall_s=now - self._last_commit,
-                      timings={**rec.timings, "commit": now - t})
+                      timings={**rec.timings, "commit": done - t})
         self._last_commit = now
         append_log(self.out / LOG_NAME, rec)
         self._apply(rec)
