@@ -155,3 +155,35 @@ def test_go_home_moves_the_arm_through_control_and_takes_time(camera_world):
     for _ in range(5):  # holding afterwards stays home
         camera_world.step(camera_world.hold_action())
     assert np.linalg.norm(camera_world.tcp_pose()[0] - home) < 0.005
+
+
+def test_camera_sensor_adds_the_configured_noise_and_is_reproducible(camera_world):
+    """Frames = round(gain * render + N(0, read_noise)); one seed gives the same frames, rendered
+    into given arrays or new ones."""
+    import dataclasses
+
+    w = camera_world
+    cam = "left"
+    c = w.config.cameras[cam]
+    assert c.read_noise > 0 and c.gain_jitter > 0
+    clean = dataclasses.replace(c, read_noise=0.0, gain_jitter=0.0)
+    w.seed_noise(5)  # the same light drift as below (it is drawn when seeding)
+    w.config.cameras[cam] = clean
+    try:
+        ref = w.render([cam])[cam].astype(float)
+    finally:
+        w.config.cameras[cam] = c
+    w.seed_noise(5)
+    a = w.render([cam])[cam]
+    w.seed_noise(5)
+    out = {cam: np.zeros_like(a)}
+    b = w.render([cam], out=out)[cam]
+    assert b is out[cam] and np.array_equal(a, b)
+    mid = (ref > 20) & (ref < 235)  # away from saturation
+    resid = a.astype(float)[mid] - ref[mid]
+    gain = np.median(a.astype(float)[mid] / np.maximum(ref[mid], 1))
+    assert abs(gain - 1.0) < 3 * c.gain_jitter + 0.01
+    noise = a.astype(float)[mid] - gain * ref[mid]
+    assert abs(noise.std() - c.read_noise) < 0.25 * c.read_noise, (noise.std(), resid.std())
+    w.seed_noise(6)
+    assert not np.array_equal(w.render([cam])[cam], a)

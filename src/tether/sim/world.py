@@ -106,6 +106,7 @@ class SimWorld:
                 raise SimError(f"unknown camera {c!r}; the config has {', '.join(cfg.cameras)}")
         self._renderers: dict[str, mujoco.Renderer] = {}
         self._raw: dict[str, NDArray[np.uint8]] = {}  # per-camera scratch render
+        self._scratch: dict[str, tuple[NDArray[np.float32], NDArray[np.float32]]] = {}  # sensor noise, gain
         self.frame_pool = FramePool()  # rollouts' frame memory, reused
         self.render_enabled = render
         self._camera_rng = np.random.default_rng(noise_seed)
@@ -406,13 +407,22 @@ class SimWorld:
         g = 1.0 + c.gain_jitter * float(np.clip(rng.standard_normal(), -3, 3))
         h, w, ch = img.shape
         flat = img.reshape(h, w * ch)  # one channel: cv2 draws noise for every value
-        noise = np.zeros(flat.shape, np.float32)
+        noise, scaled = self._sensor_scratch(cam, flat.shape)  # no fresh 4 MB arrays per frame
         if c.read_noise > 0:
             cv2.setRNGSeed(int(rng.integers(2**31 - 1)))
             cv2.randn(noise, 0.0, float(c.read_noise))
-        scaled = cv2.multiply(flat, g, dtype=cv2.CV_32F)
+        else:
+            noise.fill(0.0)
+        cv2.multiply(flat, g, dst=scaled, dtype=cv2.CV_32F)
         cv2.add(scaled, noise, dst=dst.reshape(h, w * ch), dtype=cv2.CV_8U)
         return dst
+
+    def _sensor_scratch(self, cam: str, shape: tuple[int, ...]
+                        ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        bufs = self._scratch.get(cam)
+        if bufs is None or bufs[0].shape != shape:
+            bufs = self._scratch[cam] = (np.empty(shape, np.float32), np.empty(shape, np.float32))
+        return bufs
 
     def seed_noise(self, seed: int | Sequence[int]) -> None:
         """Restart the camera noise and the light's drift from ``seed``, lights included: an
