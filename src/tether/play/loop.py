@@ -708,7 +708,7 @@ class PlayLoop(PlayDriver):
                 nxt = self._attempt(next(todo))
                 if pending is not None:
                     self._commit(self.runner.finish(pending))
-                pending = nxt
+                pending, nxt = nxt, None  # nxt let go: its episode's frame memory is reused (sim.frames)
                 if pending.verdict is None or pending.verdict.done():
                     self._commit(self.runner.finish(pending))
                     pending = None
