@@ -116,13 +116,14 @@ def cache_cost(data: Path, encoder: str, episodes: int = 2) -> float:
 
 
 def inference_latency(ckpt: Path, repeats: int = 20) -> dict[str, float]:
-    """ms per 8-action chunk on a fixed pair of observations (2 torch threads), with the machine's load."""
+    """ms per 8-action chunk on a fixed pair of observations (the default InferenceConfig), with the
+    machine's load; ``benchmarks/dp_latency.py`` compares the settings."""
     import torch
 
     from tether.learn.predictor import ChunkPolicy
     from tether.sim.world import SimWorld
 
-    policy = ChunkPolicy(ckpt, threads=2)
+    policy = ChunkPolicy(ckpt)
     world = SimWorld()
     try:
         if not hasattr(world, "observe"):

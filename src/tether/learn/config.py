@@ -97,6 +97,25 @@ class DiffusionConfig:
 
 
 @dataclass(frozen=True)
+class InferenceConfig:
+    """How a trained checkpoint is run (not part of what was trained; see benchmarks/dp_latency.py)."""
+
+    threads: int | None = 1  # torch intra-op threads (None: leave torch's); 2 doubles CPU-ms per chunk here
+    inference_steps: int | None = None  # DDIM steps per chunk (None: the checkpoint's diffusion config)
+    # run the frozen encoder trunk and the U-Net as traced, frozen TorchScript graphs (batch norm
+    # folded into the convolutions, no Python per layer): same U-Net output bit for bit, encoder
+    # features within 2e-4 of the eager ones (below the float16 the training cache stores them in)
+    freeze: bool = True
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        if self.threads is not None and self.threads < 1:
+            raise LearnError(f"inference.threads must be >= 1 or None, got {self.threads}")
+        if self.inference_steps is not None and self.inference_steps < 1:
+            raise LearnError(f"inference.inference_steps must be >= 1, got {self.inference_steps}")
+
+
+@dataclass(frozen=True)
 class TrainConfig:
     steps: int = 2500  # ~8 CPU-min on these 2 cores at the defaults; a GPU affords 10-50x more
     batch_size: int = 64

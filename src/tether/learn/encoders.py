@@ -118,6 +118,12 @@ class Encoder:
         """Native-size frames (N, H, W, 3) -> the stored items (N, *item_shape)."""
         return self._precompute(frames)
 
+    def freeze(self) -> None:
+        """Compute items through a frozen graph from now on (inference; a no-op where nothing is run)."""
+        freeze = getattr(self._precompute, "freeze", None)
+        if freeze is not None:
+            freeze()
+
 
 def _make_cnn(cfg: EncoderConfig, image_size: tuple[int, int]) -> Encoder:
     h, w = image_size
@@ -125,8 +131,25 @@ def _make_cnn(cfg: EncoderConfig, image_size: tuple[int, int]) -> Encoder:
                    lambda frames: resize_frames(frames, image_size))
 
 
+class _TrunkUpTo(nn.Module):
+    """uint8 (B, 3, H, W) -> the pretrained network's features after one block."""
+
+    def __init__(self, net: nn.Module, block: int) -> None:
+        super().__init__()
+        self.net = net
+        self.block = block
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.net.trunk(self.net.preprocess(x), self.block)
+
+
 class FrozenTrunk:
-    """The pretrained network, never trained and never saved in a checkpoint (it ships in a wheel)."""
+    """The pretrained network, never trained and never saved in a checkpoint (it ships in a wheel).
+
+    Training caches are computed eagerly; :meth:`freeze` (inference) runs it as a frozen graph
+    with batch norm folded into the convolutions, which moves features by < 2e-4 (float16, the
+    stored precision, rounds them by up to 0.016).
+    """
 
     def __init__(self, block: int, image_size: tuple[int, int], batch: int = 32) -> None:
         from tether.learn.efficientnet import load_pretrained
@@ -135,6 +158,13 @@ class FrozenTrunk:
         self.block = block
         self.image_size = image_size
         self.batch = batch
+        self.run: Callable[[Tensor], Tensor] = _TrunkUpTo(self.net, block)
+
+    def freeze(self) -> None:
+        from tether.learn.frozen import FrozenGraph
+
+        if not isinstance(self.run, FrozenGraph):
+            self.run = FrozenGraph(_TrunkUpTo(self.net, self.block))
 
     @torch.inference_mode()
     def __call__(self, frames: NDArray[np.uint8]) -> NDArray[np.float16]:
@@ -142,7 +172,7 @@ class FrozenTrunk:
         out = []
         for i in range(0, len(small), self.batch):
             x = torch.from_numpy(small[i : i + self.batch]).permute(0, 3, 1, 2)
-            out.append(self.net.trunk(self.net.preprocess(x), self.block).to(torch.float16).numpy())
+            out.append(self.run(x).to(torch.float16).numpy())
         return np.concatenate(out)
 
 

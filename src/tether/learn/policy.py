@@ -8,6 +8,8 @@ and the proprioception, concatenated (global FiLM conditioning).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from diffusers import DDIMScheduler, DDPMScheduler
 from torch import Tensor, nn
@@ -35,6 +37,20 @@ class DiffusionPolicy(nn.Module):
         self.cond_dim = cfg.data.obs_steps * (n_cam * cfg.encoder.features + PROPRIO_DIM)
         self.unet = ConditionalUnet1D(MODEL_ACTION_DIM, self.cond_dim, cfg.unet)
         self.noise_scheduler, self.sampler = _schedulers(cfg)
+        self._frozen_unet: Callable[[Tensor, Tensor, Tensor], Tensor] | None = None
+
+    def freeze(self) -> None:
+        """Sample (and encode frames) through frozen graphs from now on. Inference only: the graphs
+        hold a copy of the weights as they are now, so later training or loading does not reach them."""
+        from tether.learn.frozen import FrozenGraph
+
+        self.eval()
+        self.encoder.freeze()
+        if self._frozen_unet is None:
+            self._frozen_unet = FrozenGraph(self.unet)
+
+    def denoise(self, x: Tensor, t: Tensor, cond: Tensor) -> Tensor:
+        return (self._frozen_unet or self.unet)(x, t, cond)
 
     def condition(self, items: Tensor, proprio: Tensor) -> Tensor:
         """items (B, obs_steps, cameras, *item), proprio (B, obs_steps, P) -> (B, cond_dim)."""
@@ -61,5 +77,5 @@ class DiffusionPolicy(nn.Module):
                         generator=generator).to(cond.device)
         self.sampler.set_timesteps(self.cfg.diffusion.inference_steps)
         for t in self.sampler.timesteps:
-            x = self.sampler.step(self.unet(x, t, cond), t, x).prev_sample
+            x = self.sampler.step(self.denoise(x, t, cond), t, x).prev_sample
         return x

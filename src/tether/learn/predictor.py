@@ -4,6 +4,13 @@
 encoder trunk from its wheel (checking the weights are the ones it was trained with), and turns
 the last ``obs_steps`` :class:`~tether.world.Observation` s into ``action_steps`` actions
 (x, y, z, qw, qx, qy, qz, gripper). Images are resized exactly as the training cache resized them.
+
+A chunk's cost on the CPU is the frozen encoder on every new frame (in the rollout both
+observations of a chunk are new: it looks after all but the last action and after the last, so
+nothing carries over from the previous chunk, except in the first chunk, whose one frame is used
+twice) and ``inference_steps`` U-Net evaluations. :class:`~tether.learn.config.InferenceConfig`
+runs both as frozen graphs by default (:mod:`tether.learn.frozen`) on one thread; numbers in
+``benchmarks/results/downstream/README.md``.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import torch
 from numpy.typing import NDArray
 
 from tether.learn import checkpoint as ck
+from tether.learn.config import InferenceConfig
 from tether.learn.encoders import to_tensor
 from tether.learn.errors import LearnError
 from tether.learn.normalize import Stats
@@ -28,19 +36,21 @@ from tether.world import Observation
 
 
 class ChunkPolicy:
-    def __init__(self, checkpoint: str | Path, *, seed: int = 0, threads: int | None = None,
-                 inference_steps: int | None = None, device: str = "cpu") -> None:
-        """``inference_steps`` overrides the DDIM steps per chunk (fewer: faster, coarser)."""
+    def __init__(self, checkpoint: str | Path, inference: InferenceConfig | None = None, *,
+                 seed: int = 0) -> None:
+        """``inference`` says how to run it (threads, DDIM steps, frozen graphs, device)."""
         self.checkpoint = Path(checkpoint)
+        self.inference = inference or InferenceConfig()
         self.config, self.train_config, meta = ck.load_config(self.checkpoint)
-        if inference_steps is not None:
-            if not 1 <= inference_steps <= self.config.diffusion.train_timesteps:
+        steps = self.inference.inference_steps
+        if steps is not None:
+            if not 1 <= steps <= self.config.diffusion.train_timesteps:
                 raise LearnError(f"inference_steps must lie in 1..{self.config.diffusion.train_timesteps}")
-            self.config = replace(self.config, diffusion=replace(self.config.diffusion,
-                                                                 inference_steps=inference_steps))
+            diffusion = replace(self.config.diffusion, inference_steps=steps)
+            self.config = replace(self.config, diffusion=diffusion)
         self.stats = Stats.load(self.checkpoint / ck.STATS)
-        if threads is not None:
-            torch.set_num_threads(max(1, threads))
+        if self.inference.threads is not None:
+            torch.set_num_threads(self.inference.threads)
         self.model = DiffusionPolicy(self.config)
         want = meta.get("encoder_weights_sha256")
         if want is not None:
@@ -55,13 +65,24 @@ class ChunkPolicy:
             raise LearnError(f"{self.checkpoint}: weights do not fit the config (missing {missing[:4]}, "
                              f"unexpected {unexpected[:4]})")
         self.model.eval()
-        self.device = torch.device(device)
+        self.device = torch.device(self.inference.device)
         self.model.to(self.device)
+        if self.inference.freeze:
+            self.model.freeze()
+            self._warm_up()
         self.fps = int(meta.get("fps", 15))
         self.generator = torch.Generator().manual_seed(seed)
         self._items: OrderedDict[tuple[str, str], NDArray] = OrderedDict()
         self.last_ms = 0.0
         self.last_cpu_ms = 0.0
+
+    def _warm_up(self) -> None:
+        """Trace the graphs now, not in the first chunk of a rollout (TorchScript optimises a graph on
+        its first calls, so each runs a few times)."""
+        h, w = self.config.data.image_size
+        for _ in range(3):
+            self.model.encoder.precompute(np.zeros((len(self.cameras), h, w, 3), np.uint8))
+        self.model.sample(torch.zeros((1, self.model.cond_dim), device=self.device), torch.Generator())
 
     @property
     def task(self) -> str:
@@ -85,13 +106,20 @@ class ChunkPolicy:
         if seed is not None:
             self.generator.manual_seed(seed)
 
-    def _item(self, obs: Observation, cam: str) -> NDArray:
-        key = (obs.frame_id, cam)
-        if key not in self._items:
-            self._items[key] = self.model.encoder.precompute(obs.images[cam][None])[0]
-            while len(self._items) > 4 * len(self.cameras) * self.obs_steps:
-                self._items.popitem(last=False)
-        return self._items[key]
+    def _encode(self, obs: Observation) -> None:
+        """Compute the items of ``obs``'s cameras not cached yet, all cameras in one encoder call."""
+        missing = [c for c in self.cameras if (obs.frame_id, c) not in self._items]
+        if not missing:
+            return
+        images = [obs.images[c] for c in missing]
+        if len({im.shape for im in images}) == 1:
+            items = list(self.model.encoder.precompute(np.stack(images)))
+        else:  # cameras of different sizes: one call each
+            items = [self.model.encoder.precompute(im[None])[0] for im in images]
+        for c, item in zip(missing, items, strict=True):
+            self._items[(obs.frame_id, c)] = item
+        while len(self._items) > 4 * len(self.cameras) * self.obs_steps:
+            self._items.popitem(last=False)
 
     def act(self, history: Sequence[Observation]) -> NDArray[np.float64]:
         """The next ``action_steps`` world actions from the most recent observations (oldest first)."""
@@ -102,7 +130,9 @@ class ChunkPolicy:
         recent = [recent[0]] * (self.obs_steps - len(recent)) + recent
         for obs in recent:
             obs.require(self.cameras)
-        items = np.stack([np.stack([self._item(o, c) for c in self.cameras]) for o in recent])[None]
+        for obs in recent:
+            self._encode(obs)
+        items = np.stack([[self._items[(o.frame_id, c)] for c in self.cameras] for o in recent])[None]
         proprio = self.stats.proprio.normalize(state_to_proprio(np.stack([o.robot.vector() for o in recent])))
         with torch.inference_mode():
             cond = self.model.condition(to_tensor(items).to(self.device),

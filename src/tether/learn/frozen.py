@@ -1,0 +1,53 @@
+"""Inference-only modules as traced, frozen TorchScript graphs, for the shapes they are called with.
+
+On these CPUs a policy step is dominated by per-layer overhead, not arithmetic: a U-Net evaluation
+on a (1, 16, 10) chunk is ~60 small kernels, and eager PyTorch spends as long in Python and
+dispatch as in the kernels. :func:`torch.jit.trace` records the kernels once, and
+:func:`torch.jit.freeze` inlines the weights and folds batch norm into the preceding convolution,
+halving the time (``benchmarks/dp_latency.py``). ``torch.compile`` was measured too: 83 s of
+compilation on these 2 cores and no faster afterwards, so it is not used.
+
+A trace is only valid for what it saw: Python branches and sizes computed from shapes (the
+encoder's TensorFlow-style padding) are baked in. :class:`FrozenGraph` therefore keys its graphs
+by the shapes and dtypes of the call and traces again (or, past ``max_graphs``, runs the module
+itself) for anything new, so a call is never answered by a graph traced for other shapes.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import torch
+from torch import Tensor, nn
+
+Signature = tuple[tuple[tuple[int, ...], torch.dtype, torch.device], ...]
+
+
+class FrozenGraph:
+    """Calls ``module`` (tensor arguments only) through a frozen trace per argument signature."""
+
+    def __init__(self, module: nn.Module, max_graphs: int = 4) -> None:
+        self.module = module.eval()
+        self.max_graphs = max_graphs
+        self.graphs: dict[Signature, torch.jit.ScriptModule] = {}
+
+    @staticmethod
+    def signature(args: tuple[Tensor, ...]) -> Signature:
+        return tuple((tuple(a.shape), a.dtype, a.device) for a in args)
+
+    def __call__(self, *args: Tensor) -> Tensor:
+        key = self.signature(args)
+        graph = self.graphs.get(key)
+        if graph is None:
+            if len(self.graphs) >= self.max_graphs:
+                return self.module(*args)
+            graph = self.graphs[key] = self._trace(args)
+        return graph(*args)
+
+    def _trace(self, args: tuple[Tensor, ...]) -> torch.jit.ScriptModule:
+        # trace outside inference mode (its tensors cannot be recorded), without autograd
+        with torch.inference_mode(False), torch.no_grad(), warnings.catch_warnings():
+            warnings.simplefilter("ignore", torch.jit.TracerWarning)
+            example = tuple(a.clone() for a in args)
+            traced = torch.jit.trace(self.module, example, check_trace=False)
+            return torch.jit.freeze(traced.eval())
