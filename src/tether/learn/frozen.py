@@ -5,7 +5,9 @@ on a (1, 16, 10) chunk is ~60 small kernels, and eager PyTorch spends as long in
 dispatch as in the kernels. :func:`torch.jit.trace` records the kernels once, and
 :func:`torch.jit.freeze` inlines the weights and folds batch norm into the preceding convolution,
 halving the time (``benchmarks/dp_latency.py``). ``torch.compile`` was measured too: 83 s of
-compilation on these 2 cores and no faster afterwards, so it is not used.
+compilation on these 2 cores and no faster afterwards, so it is not used. TorchScript is
+deprecated in torch 2.13 (it warns; the warning is silenced here): if a later torch cannot trace,
+the module itself runs, with one warning, and ``InferenceConfig(freeze=False)`` is the eager path.
 
 A trace is only valid for what it saw: Python branches and sizes computed from shapes (the
 encoder's TensorFlow-style padding) are baked in. :class:`FrozenGraph` therefore keys its graphs
@@ -29,7 +31,7 @@ class FrozenGraph:
     def __init__(self, module: nn.Module, max_graphs: int = 4) -> None:
         self.module = module.eval()
         self.max_graphs = max_graphs
-        self.graphs: dict[Signature, torch.jit.ScriptModule] = {}
+        self.graphs: dict[Signature, torch.jit.ScriptModule | None] = {}  # None: could not trace
 
     @staticmethod
     def signature(args: tuple[Tensor, ...]) -> Signature:
@@ -37,17 +39,23 @@ class FrozenGraph:
 
     def __call__(self, *args: Tensor) -> Tensor:
         key = self.signature(args)
-        graph = self.graphs.get(key)
-        if graph is None:
+        if key not in self.graphs:
             if len(self.graphs) >= self.max_graphs:
                 return self.module(*args)
-            graph = self.graphs[key] = self._trace(args)
-        return graph(*args)
+            self.graphs[key] = self._trace(args)
+        graph = self.graphs[key]
+        return self.module(*args) if graph is None else graph(*args)
 
-    def _trace(self, args: tuple[Tensor, ...]) -> torch.jit.ScriptModule:
+    def _trace(self, args: tuple[Tensor, ...]) -> torch.jit.ScriptModule | None:
         # trace outside inference mode (its tensors cannot be recorded), without autograd
         with torch.inference_mode(False), torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore", torch.jit.TracerWarning)
-            example = tuple(a.clone() for a in args)
-            traced = torch.jit.trace(self.module, example, check_trace=False)
-            return torch.jit.freeze(traced.eval())
+            warnings.simplefilter("ignore", DeprecationWarning)
+            try:
+                traced = torch.jit.trace(self.module, tuple(a.clone() for a in args), check_trace=False)
+                return torch.jit.freeze(traced.eval())
+            except Exception as exc:  # any failure to trace falls back to the module
+                failure = exc
+        warnings.warn(f"could not trace {type(self.module).__name__} ({failure}); running it eagerly",
+                      RuntimeWarning, stacklevel=3)
+        return None
