@@ -25,11 +25,25 @@ from torch import Tensor, nn
 Signature = tuple[tuple[tuple[int, ...], torch.dtype, torch.device], ...]
 
 
-class FrozenGraph:
-    """Calls ``module`` (tensor arguments only) through a frozen trace per argument signature."""
+class _Method(nn.Module):
+    """One method of a module as a module's forward, so that it can be traced on its own."""
 
-    def __init__(self, module: nn.Module, max_graphs: int = 4) -> None:
-        self.module = module.eval()
+    def __init__(self, module: nn.Module, method: str) -> None:
+        super().__init__()
+        self.inner = module
+        self.method = method
+
+    def forward(self, *args: Tensor) -> Tensor:
+        return getattr(self.inner, self.method)(*args)
+
+
+class FrozenGraph:
+    """Calls ``module`` (or its ``method``; tensor arguments only) through a frozen trace per
+    argument signature."""
+
+    def __init__(self, module: nn.Module, max_graphs: int = 4, method: str = "forward") -> None:
+        module.eval()
+        self.module = module if method == "forward" else _Method(module, method)
         self.max_graphs = max_graphs
         self.graphs: dict[Signature, torch.jit.ScriptModule | None] = {}  # None: could not trace
 
@@ -56,6 +70,8 @@ class FrozenGraph:
                 return torch.jit.freeze(traced.eval())
             except Exception as exc:  # any failure to trace falls back to the module
                 failure = exc
-        warnings.warn(f"could not trace {type(self.module).__name__} ({failure}); running it eagerly",
+        inner = self.module.inner if isinstance(self.module, _Method) else self.module
+        name = type(inner).__name__
+        warnings.warn(f"could not trace {name} ({failure}); running it eagerly",
                       RuntimeWarning, stacklevel=3)
         return None

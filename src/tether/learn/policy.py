@@ -8,7 +8,7 @@ and the proprioception, concatenated (global FiLM conditioning).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import torch
 from diffusers import DDIMScheduler, DDPMScheduler
@@ -18,6 +18,9 @@ from tether.learn.config import PolicyConfig
 from tether.learn.encoders import Encoder, make_encoder
 from tether.learn.representation import MODEL_ACTION_DIM, PROPRIO_DIM
 from tether.learn.unet import ConditionalUnet1D
+
+if TYPE_CHECKING:
+    from tether.learn.frozen import FrozenGraph
 
 
 def _schedulers(cfg: PolicyConfig) -> tuple[DDPMScheduler, DDIMScheduler]:
@@ -37,7 +40,7 @@ class DiffusionPolicy(nn.Module):
         self.cond_dim = cfg.data.obs_steps * (n_cam * cfg.encoder.features + PROPRIO_DIM)
         self.unet = ConditionalUnet1D(MODEL_ACTION_DIM, self.cond_dim, cfg.unet)
         self.noise_scheduler, self.sampler = _schedulers(cfg)
-        self._frozen_unet: Callable[[Tensor, Tensor, Tensor], Tensor] | None = None
+        self._frozen: tuple[FrozenGraph, FrozenGraph] | None = None  # (film table, denoiser)
 
     def freeze(self) -> None:
         """Sample (and encode frames) through frozen graphs from now on. Inference only: the graphs
@@ -46,11 +49,9 @@ class DiffusionPolicy(nn.Module):
 
         self.eval()
         self.encoder.freeze()
-        if self._frozen_unet is None:
-            self._frozen_unet = FrozenGraph(self.unet)
-
-    def denoise(self, x: Tensor, t: Tensor, cond: Tensor) -> Tensor:
-        return (self._frozen_unet or self.unet)(x, t, cond)
+        if self._frozen is None:
+            self._frozen = (FrozenGraph(self.unet, method="film_table"),
+                            FrozenGraph(self.unet, method="denoise"))
 
     def condition(self, items: Tensor, proprio: Tensor) -> Tensor:
         """items (B, obs_steps, cameras, *item), proprio (B, obs_steps, P) -> (B, cond_dim)."""
@@ -72,10 +73,22 @@ class DiffusionPolicy(nn.Module):
 
     @torch.inference_mode()
     def sample(self, cond: Tensor, generator: torch.Generator | None = None) -> Tensor:
-        """(B, cond_dim) -> normalised action chunks (B, horizon, action_dim)."""
+        """(B, cond_dim) -> normalised action chunks (B, horizon, action_dim).
+
+        Frozen (:meth:`freeze`), the U-Net's FiLM scales and shifts of all steps are computed in
+        one batch before the first step (they do not depend on the noisy chunk) and each step runs
+        only the convolutions; eager, each step runs the whole U-Net, as in training."""
         x = torch.randn((cond.shape[0], self.cfg.data.horizon, MODEL_ACTION_DIM),
                         generator=generator).to(cond.device)
         self.sampler.set_timesteps(self.cfg.diffusion.inference_steps)
-        for t in self.sampler.timesteps:
-            x = self.sampler.step(self.denoise(x, t, cond), t, x).prev_sample
+        steps = self.sampler.timesteps
+        if self._frozen is None:
+            for t in steps:
+                x = self.sampler.step(self.unet(x, t, cond), t, x).prev_sample
+            return x
+        film_table, denoise = self._frozen
+        s, b = len(steps), cond.shape[0]
+        films = film_table(steps.to(cond.device).repeat_interleave(b), cond.repeat(s, 1)).reshape(s, b, -1)
+        for i, t in enumerate(steps):
+            x = self.sampler.step(denoise(x, films[i]), t, x).prev_sample
         return x

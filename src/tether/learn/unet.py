@@ -48,9 +48,10 @@ class FiLMResidualBlock(nn.Module):
         self.film = nn.Sequential(nn.Mish(), nn.Linear(cond_dim, 2 * cout))
         self.skip = nn.Conv1d(cin, cout, 1) if cin != cout else nn.Identity()
 
-    def forward(self, x: Tensor, cond: Tensor) -> Tensor:
+    def forward(self, x: Tensor, film: Tensor) -> Tensor:
+        """``film`` (B, 2 * cout): this block's ``self.film`` of the condition, computed by the U-Net."""
         h = self.first(x)
-        scale, shift = self.film(cond).unsqueeze(-1).chunk(2, dim=1)
+        scale, shift = film.unsqueeze(-1).chunk(2, dim=1)
         h = self.second(h * (1 + scale) + shift)
         return h + self.skip(x)
 
@@ -79,20 +80,47 @@ class ConditionalUnet1D(nn.Module):
         self.out = nn.Sequential(ConvNormAct(cfg.down_dims[0], cfg.down_dims[0], k, g),
                                  nn.Conv1d(cfg.down_dims[0], action_dim, 1))
 
+    def blocks(self) -> list[FiLMResidualBlock]:
+        """Every FiLM block in the order the forward pass uses them."""
+        down = [b for first, second, _ in self.down for b in (first, second)]  # type: ignore[misc]
+        up = [b for first, second, _ in self.up for b in (first, second)]  # type: ignore[misc]
+        return [*down, *self.mid, *up]  # type: ignore[list-item]
+
+    def film_table(self, timestep: Tensor, cond: Tensor) -> Tensor:
+        """Every block's FiLM scale and shift, concatenated: timestep (B,) and cond (B, cond_dim) ->
+        (B, F). They depend on the step and the observation only, not on the noisy chunk, so a
+        sampler can compute them for all its steps at once (:meth:`denoise` takes them)."""
+        c = torch.cat([self.step_embedding(timestep), cond], dim=-1)
+        return torch.cat([b.film(c) for b in self.blocks()], dim=-1)
+
+    def denoise(self, x: Tensor, film: Tensor) -> Tensor:
+        """x (B, T, A) and :meth:`film_table` rows (B, F) -> the predicted noise (B, T, A)."""
+        blocks = iter(self.blocks())
+        offset = 0
+
+        def block(h: Tensor) -> Tensor:
+            nonlocal offset
+            b = next(blocks)
+            width = b.film[-1].out_features
+            out = b(h, film[:, offset : offset + width])
+            offset += width
+            return out
+
+        h = x.transpose(1, 2)
+        skips = []
+        for _, _, downsample in self.down:  # type: ignore[misc]
+            h = block(block(h))
+            skips.append(h)
+            h = downsample(h)
+        for _ in self.mid:
+            h = block(h)
+        for _, _, upsample in self.up:  # type: ignore[misc]
+            h = torch.cat([h, skips.pop()], dim=1)
+            h = upsample(block(block(h)))
+        return self.out(h).transpose(1, 2)
+
     def forward(self, x: Tensor, timestep: Tensor, cond: Tensor) -> Tensor:
         """x (B, T, A), timestep (B,) or scalar, cond (B, cond_dim) -> (B, T, A)."""
         if timestep.ndim == 0:
             timestep = timestep.expand(x.shape[0])
-        c = torch.cat([self.step_embedding(timestep), cond], dim=-1)
-        h = x.transpose(1, 2)
-        skips = []
-        for first, second, downsample in self.down:  # type: ignore[misc]
-            h = second(first(h, c), c)
-            skips.append(h)
-            h = downsample(h)
-        for block in self.mid:
-            h = block(h, c)
-        for first, second, upsample in self.up:  # type: ignore[misc]
-            h = torch.cat([h, skips.pop()], dim=1)
-            h = upsample(second(first(h, c), c))
-        return self.out(h).transpose(1, 2)
+        return self.denoise(x, self.film_table(timestep, cond))
