@@ -11,7 +11,7 @@
    the rollout also gives the world's own CPU-ms per chunk (8 physics/control steps and the two
    camera renders), the other half of the 15 Hz budget.
 2. Times ``ChunkPolicy.act`` on every pair for each setting (:class:`InferenceConfig`: eager or
-   frozen graphs, 1 or 2 threads, DDIM steps), settings interleaved round by round so they share
+   frozen graphs, 1 or 2 threads, DDIM steps), the settings interleaved pair by pair so they share
    the machine's load; the per-frame cache is cleared before each call, so every call encodes
    both new frames of each camera, as in the rollout. Process CPU-ms (all threads) and wall-ms.
 3. Compares actions on the same pairs and the same sampling noise: frozen vs eager, and k DDIM
@@ -104,14 +104,18 @@ def stats(xs: list[float]) -> dict[str, float]:
 
 
 def time_settings(ckpt: Path, pairs: list[list[Observation]], rounds: int) -> dict[str, Any]:
+    """Every setting on every pair, the settings in a fresh random order for each pair (so that
+    bursts of load on the shared cores fall on all of them alike)."""
     policies = {s.name: ChunkPolicy(ckpt, s.inference) for s in SETTINGS}
     cpu: dict[str, list[float]] = {s.name: [] for s in SETTINGS}
     wall: dict[str, list[float]] = {s.name: [] for s in SETTINGS}
+    order = np.random.default_rng(0)
     for r in range(rounds + 1):  # round 0 warms caches and is not counted
-        for s in SETTINGS:
-            torch.set_num_threads(s.inference.threads or 1)
-            p = policies[s.name]
-            for i, h in enumerate(pairs):
+        for i, h in enumerate(pairs):
+            for j in order.permutation(len(SETTINGS)):
+                s = SETTINGS[j]
+                torch.set_num_threads(s.inference.threads or 1)
+                p = policies[s.name]
                 p.reset(seed=i)
                 p.act(h)
                 if r:

@@ -33,3 +33,9 @@ def test_bad_selection_exits_with_a_named_error(tmp_path):
     r = CliRunner().invoke(app, ["learn", "train", "--data", str(data), "--task", TASK, "--out",
                                  str(tmp_path / "ckpt")])
     assert r.exit_code == 2 and "no successful episodes of task 'pineapple-table-bowl'" in r.output
+
+
+def test_bad_inference_setting_exits_with_a_named_error(tmp_path):
+    r = CliRunner().invoke(app, ["learn", "eval", "--ckpt", str(tmp_path), "--task", TASK, "--trials", "1",
+                                 "--inference-steps", "0"])
+    assert r.exit_code == 2 and "inference_steps must be >= 1" in r.output

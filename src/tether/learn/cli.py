@@ -19,7 +19,14 @@ import typer
 from rich.console import Console
 
 from tether.errors import TetherError
-from tether.learn.config import ENCODERS, DataConfig, EncoderConfig, PolicyConfig, TrainConfig
+from tether.learn.config import (
+    ENCODERS,
+    DataConfig,
+    EncoderConfig,
+    InferenceConfig,
+    PolicyConfig,
+    TrainConfig,
+)
 
 # torch's OpenMP threads spin while waiting by default; on cores shared with other work that costs
 # up to 20x (measured: 6 s instead of 0.2 s per U-Net step with the machine's load at 9)
@@ -28,7 +35,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 app = typer.Typer(no_args_is_help=True,
                   help="Diffusion Policy: train on tether datasets, evaluate in a world.")
 console = Console(stderr=True)
-_D, _T = DataConfig(), TrainConfig()
+_D, _T, _I = DataConfig(), TrainConfig(), InferenceConfig()
 # worlds ``tether learn eval`` scores in: name -> "module:function" with evaluate_checkpoint's signature
 EVALUATORS: dict[str, str] = {"sim": "tether.sim.learn_eval:evaluate_checkpoint"}
 
@@ -100,10 +107,19 @@ def eval_cmd(
                                              help="Write the per-trial results (JSON) here.")] = None,
     config: Annotated[Path | None, typer.Option("--config", help="Scene config (TOML).")] = None,
     world: Annotated[str, typer.Option("--world", help=f"One of {', '.join(EVALUATORS)}.")] = "sim",
+    device: Annotated[str, typer.Option("--device", help="cpu or cuda (the frozen image trunk stays on "
+                                        "the CPU).")] = _I.device,
+    threads: Annotated[int, typer.Option("--threads", help="torch threads for inference.")] = _I.threads or 1,
+    inference_steps: Annotated[int | None, typer.Option("--inference-steps", help="DDIM steps per chunk "
+                                                        "(default: the checkpoint's).")] = None,
+    eager: Annotated[bool, typer.Option("--eager", help="Run the networks eagerly, not as frozen "
+                                        "graphs.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
 ) -> None:
     """Evaluate a checkpoint closed-loop in the simulated world; success from its predicates."""
     try:
+        inference = InferenceConfig(threads=threads, inference_steps=inference_steps, freeze=not eager,
+                                    device=device)
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
         evaluate_checkpoint = evaluator(world)
@@ -118,7 +134,7 @@ def eval_cmd(
                 bar.update(tid, advance=1, status=f"{wins[0]} successes")
 
             res = evaluate_checkpoint(ckpt, task, trials=trials, seed=seed, max_steps=max_steps,
-                                      config=config, video_dir=video, progress=on_trial)
+                                      config=config, video_dir=video, progress=on_trial, inference=inference)
         if log is not None:
             log.parent.mkdir(parents=True, exist_ok=True)
             log.write_text(json.dumps(res.to_dict(), indent=2) + "\n")

@@ -23,6 +23,7 @@ import numpy as np
 from tether.data import EpisodeDataset
 from tether.errors import TetherError
 from tether.learn.checkpoint import load_episodes
+from tether.learn.config import InferenceConfig
 from tether.learn.predictor import ChunkPolicy
 from tether.learn.rollout import RolloutResult, rollout, rollout_video_frames
 from tether.sim.challenge.config import scene_for
@@ -146,10 +147,11 @@ def evaluate_checkpoint(
     video_dir: str | Path | None = None,
     progress: Callable[[DPTrial], None] | None = None,
     policy: ChunkPolicy | None = None,
+    inference: InferenceConfig | None = None,
 ) -> DPEvalResult:
     """Run ``trials`` seeded closed-loop rollouts of the checkpoint and count the predicates' successes."""
     get_task(task)
-    policy = policy or ChunkPolicy(ckpt, seed=seed)
+    policy = policy or ChunkPolicy(ckpt, inference, seed=seed)
     if policy.task != task:
         raise TetherError(f"{ckpt} was trained for {policy.task!r}, not {task!r}")
     refs = load_episodes(Path(ckpt))
