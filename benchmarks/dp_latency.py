@@ -155,29 +155,32 @@ def compare_actions(ckpt: Path, pairs: list[list[Observation]]) -> dict[str, Any
 
 
 def encoder_batching(ckpt: Path, pairs: list[list[Observation]], rounds: int) -> dict[str, Any]:
-    """CPU-ms to encode one chunk's 4 new frames (2 observations x 2 cameras), by batching."""
+    """CPU-ms to encode one chunk's 4 new frames (2 observations x 2 cameras), by batching; the
+    ways interleaved pair by pair in random order, as the settings."""
     torch.set_num_threads(1)
-    out: dict[str, Any] = {}
+    encoders = {}
     for freeze in (False, True):
         policy = ChunkPolicy(ckpt, InferenceConfig(freeze=freeze))
-        enc, cams = policy.model.encoder, policy.cameras
-        # each way: the calls, each call a list of (observation index, camera)
-        ways = {"per frame (4 calls)": [[(o, c)] for o in (0, 1) for c in cams],
-                "per observation (2 calls)": [[(o, c) for c in cams] for o in (0, 1)],
-                "per chunk (1 call)": [[(o, c) for o in (0, 1) for c in cams]]}
-        times: dict[str, list[float]] = {k: [] for k in ways}
-        for r in range(rounds + 1):
-            for k, groups in ways.items():
-                for h in pairs:
-                    calls = [np.stack([h[o].images[c] for o, c in g]) for g in groups]
-                    c = cpu_s()
-                    for frames in calls:
-                        enc.precompute(frames)
-                    if r:
-                        times[k].append(1e3 * (cpu_s() - c))
-        for k, v in times.items():
-            out[f"{'frozen' if freeze else 'eager'}, {k}"] = stats(v)
-    return out
+        encoders["frozen" if freeze else "eager"] = policy.model.encoder
+    cams = policy.cameras
+    # each way: its calls, each call a list of (observation index, camera)
+    ways = {"per frame (4 calls)": [[(o, c)] for o in (0, 1) for c in cams],
+            "per observation (2 calls)": [[(o, c) for c in cams] for o in (0, 1)],
+            "per chunk (1 call)": [[(o, c) for o in (0, 1) for c in cams]]}
+    cases = [(e, w) for e in encoders for w in ways]
+    times: dict[str, list[float]] = {f"{e}, {w}": [] for e, w in cases}
+    order = np.random.default_rng(1)
+    for r in range(rounds + 1):
+        for h in pairs:
+            for j in order.permutation(len(cases)):
+                e, w = cases[j]
+                calls = [np.stack([h[o].images[c] for o, c in group]) for group in ways[w]]
+                c0 = cpu_s()
+                for frames in calls:
+                    encoders[e].precompute(frames)
+                if r:
+                    times[f"{e}, {w}"].append(1e3 * (cpu_s() - c0))
+    return {k: stats(v) for k, v in times.items()}
 
 
 def main() -> None:
@@ -194,7 +197,7 @@ def main() -> None:
     histories, world = capture(args.ckpt, args.scenes, args.chunks)
     pairs = [h for h in histories if len(h) == 2]
     timing = time_settings(args.ckpt, pairs, args.rounds)
-    encoder = encoder_batching(args.ckpt, pairs, 1)
+    encoder = encoder_batching(args.ckpt, pairs, args.rounds)
     actions = compare_actions(args.ckpt, pairs)
     load_end = os.getloadavg()
 
