@@ -100,11 +100,12 @@ class DiffusionConfig:
 class InferenceConfig:
     """How a trained checkpoint is run (not part of what was trained; see benchmarks/dp_latency.py)."""
 
-    threads: int | None = 1  # torch intra-op threads (None: leave torch's); 2 doubles CPU-ms per chunk here
+    threads: int | None = 1  # torch intra-op threads (None: leave torch's); 2 cost ~1/3 more CPU-ms here
     inference_steps: int | None = None  # DDIM steps per chunk (None: the checkpoint's diffusion config)
     # run the frozen encoder trunk and the U-Net as traced, frozen TorchScript graphs (batch norm
-    # folded into the convolutions, no Python per layer): same U-Net output bit for bit, encoder
-    # features within 2e-4 of the eager ones (below the float16 the training cache stores them in)
+    # folded into the convolutions, no Python per layer, FiLM computed for all steps at once):
+    # U-Net outputs within ~2e-6 and encoder features within 2e-4 of the eager ones (float16, the
+    # training cache's precision, rounds by up to 0.016); executed actions within 0.001 mm
     freeze: bool = True
     device: str = "cpu"
 

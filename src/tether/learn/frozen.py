@@ -1,11 +1,12 @@
 """Inference-only modules as traced, frozen TorchScript graphs, for the shapes they are called with.
 
 On these CPUs a policy step is dominated by per-layer overhead, not arithmetic: a U-Net evaluation
-on a (1, 16, 10) chunk is ~60 small kernels, and eager PyTorch spends as long in Python and
+on a (1, 16, 10) chunk is a hundred-odd small kernels, and eager PyTorch spends as long in Python and
 dispatch as in the kernels. :func:`torch.jit.trace` records the kernels once, and
 :func:`torch.jit.freeze` inlines the weights and folds batch norm into the preceding convolution,
-halving the time (``benchmarks/dp_latency.py``). ``torch.compile`` was measured too: 83 s of
-compilation on these 2 cores and no faster afterwards, so it is not used. TorchScript is
+which takes a U-Net evaluation from 2.1 to 1.2 CPU-ms with the same output bit for bit
+(``benchmarks/results/downstream/README.md``). ``torch.compile`` was measured too: 83 s of
+compilation on these 2 cores and 4.6 CPU-ms per evaluation afterwards, so it is not used. TorchScript is
 deprecated in torch 2.13 (it warns; the warning is silenced here): if a later torch cannot trace,
 the module itself runs, with one warning, and ``InferenceConfig(freeze=False)`` is the eager path.
 
