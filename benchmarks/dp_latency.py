@@ -16,7 +16,8 @@
    both new frames of each camera, as in the rollout. Process CPU-ms (all threads) and wall-ms.
 3. Compares actions on the same pairs and the same sampling noise: frozen vs eager, and k DDIM
    steps vs 10; the reference scale is 10 steps with other noise (the policy's own spread).
-4. The encoder alone: one call per frame, per observation (its cameras together), per chunk.
+4. The encoder alone: one call per frame, per observation (its cameras together), per chunk;
+   and the sampling alone: eager U-Net, one frozen graph of it, or the default split.
 
 The machine is shared: the load average at start and end is recorded, and CPU time is the number
 to compare (wall time includes waiting for the cores). Prints tables and writes JSON.
@@ -183,6 +184,50 @@ def encoder_batching(ckpt: Path, pairs: list[list[Observation]], rounds: int) ->
     return {k: stats(v) for k, v in times.items()}
 
 
+def sampling(ckpt: Path, pairs: list[list[Observation]], rounds: int) -> dict[str, Any]:
+    """CPU-ms of the 10-step DDIM sampling alone (1 thread), by how the U-Net runs: eager, one frozen
+    graph of the whole U-Net per step, or the default (FiLM for all steps first, then a frozen graph
+    of the convolutions per step). Conditions from the pairs, interleaved in random order."""
+    from tether.learn.encoders import to_tensor
+    from tether.learn.frozen import FrozenGraph
+    from tether.learn.representation import state_to_proprio
+
+    torch.set_num_threads(1)
+    policy = ChunkPolicy(ckpt)
+    m = policy.model
+    whole = FrozenGraph(m.unet)
+    conds = []
+    with torch.inference_mode():
+        for h in pairs:
+            items = np.stack([m.encoder.precompute(np.stack([o.images[c] for c in policy.cameras]))
+                              for o in h])
+            state = np.stack([o.robot.vector() for o in h])
+            proprio = policy.stats.proprio.normalize(state_to_proprio(state))
+            conds.append(m.condition(to_tensor(items[None]), torch.from_numpy(proprio[None]).float()))
+
+    def loop(denoise, cond: torch.Tensor) -> None:
+        x = torch.randn((1, m.cfg.data.horizon, 10), generator=torch.Generator().manual_seed(0))
+        m.sampler.set_timesteps(m.cfg.diffusion.inference_steps)
+        for t in m.sampler.timesteps:
+            x = m.sampler.step(denoise(x, t, cond), t, x).prev_sample
+
+    ways = {"eager U-Net per step": lambda cond: loop(m.unet, cond),
+            "frozen whole U-Net per step": lambda cond: loop(whole, cond),
+            "frozen, FiLM of all steps first (default)": lambda cond: m.sample(cond, torch.Generator())}
+    names = list(ways)
+    times: dict[str, list[float]] = {k: [] for k in names}
+    order = np.random.default_rng(2)
+    with torch.inference_mode():
+        for r in range(rounds + 1):
+            for cond in conds:
+                for j in order.permutation(len(names)):
+                    c0 = cpu_s()
+                    ways[names[j]](cond)
+                    if r:
+                        times[names[j]].append(1e3 * (cpu_s() - c0))
+    return {k: stats(v) for k, v in times.items()}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ckpt", type=Path, default=CKPT)
@@ -198,6 +243,7 @@ def main() -> None:
     pairs = [h for h in histories if len(h) == 2]
     timing = time_settings(args.ckpt, pairs, args.rounds)
     encoder = encoder_batching(args.ckpt, pairs, args.rounds)
+    sampler = sampling(args.ckpt, pairs, args.rounds)
     actions = compare_actions(args.ckpt, pairs)
     load_end = os.getloadavg()
 
@@ -211,6 +257,9 @@ def main() -> None:
     print("\n## Encoding one chunk's 4 new frames (CPU ms, 1 thread)\n")
     print("| way | median | p90 |\n|---|---|---|")
     for name, t in encoder.items():
+        print(f"| {name} | {t['median']:.1f} | {t['p90']:.1f} |")
+    print("\n## 10 DDIM steps alone (CPU ms, 1 thread)\n\n| U-Net | median | p90 |\n|---|---|---|")
+    for name, t in sampler.items():
         print(f"| {name} | {t['median']:.1f} | {t['p90']:.1f} |")
     print("\n## Executed actions vs the default (8 per chunk)\n")
     print("| comparison | pos mm mean | p95 | max | rot deg mean | max | gripper differs |")
@@ -229,7 +278,8 @@ def main() -> None:
         "what": "ChunkPolicy.act on real observation pairs from rollouts (2 cameras 640x480 -> 96x128, "
                 "both frames of each camera new per chunk); process CPU ms (all threads) and wall ms",
         "pairs": len(pairs), "rounds": args.rounds, "settings": timing, "world": world,
-        "encoder_batching_cpu_ms": encoder, "action_differences": actions}, indent=2) + "\n")
+        "encoder_batching_cpu_ms": encoder, "sampling_cpu_ms": sampler, "action_differences": actions},
+        indent=2) + "\n")
     print(f"wrote {args.out}")
 
 
