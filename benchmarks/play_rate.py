@@ -36,7 +36,8 @@ def run_rows(log: Path, dataset: Path) -> list[dict[str, float]]:
         ep = r.get("episode")
         if ep is None or ep not in lens:
             continue
-        rows.append({"attempt": r.get("attempt", len(rows) + 1), "wall_s": float(r["wall_s"]), "frames": lens[ep]})
+        rows.append({"attempt": r.get("attempt", len(rows) + 1), "wall_s": float(r["wall_s"]),
+                     "frames": lens[ep]})
     return rows
 
 
