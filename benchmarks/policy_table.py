@@ -11,7 +11,8 @@ open-cabinet, hang-tape, insert-pod; their demos go to ``DEMOS/challenge/<task>`
 world). Demos (10 per task, scripted expert) are recorded into ``--demos`` when missing. Success
 comes from the simulator's predicates only. Prints a markdown table and writes JSON with every
 trial, a 95 % (Wilson) interval per cell, plus decision latency split into matching,
-triangulation and warping. ``--resume`` keeps the cells already in the JSON. With ``--workers N``
+triangulation and warping. ``--resume`` keeps the cells already in the JSON (also those of other
+rows and columns than this run's, so cells may be added run by run). With ``--workers N``
 the trials of each cell (and the missing demos) are spread over N Ray workers with the same seeds:
 the table is the sequential one; only the decision times differ.
 """
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import time
 from pathlib import Path
 
@@ -64,6 +66,19 @@ def demos_for(root: Path, task: str) -> Path:
 
 
 
+def commit() -> str:
+    """The code's git commit (``+dirty``: uncommitted changes to the code), so each cell says what ran."""
+    here = Path(__file__).parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here, capture_output=True,
+                              text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ":(top)src", ":(top)benchmarks/*.py"], cwd=here,
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("+dirty" if dirty else "")
+
+
 def record_missing(root: Path, tasks: list[str], num: int, workers: SimWorkers | None = None) -> None:
     for task in tasks:  # one dataset per world (demos_for), so one task at a time
         where = demos_for(root, task)
@@ -101,6 +116,7 @@ def main() -> None:
 
 def run(args: argparse.Namespace, pool: SimWorkers | None) -> None:
     t_start = time.perf_counter()  # this run's wall time (cells kept by --resume cost none)
+    code = commit()  # read once: commits made while the run goes on do not change what it runs
     demos = args.demos or args.out / "demos"
     cols = columns(args.columns)
     ready: set[str] = set()  # demos are recorded (when missing) just before a task's first cell
@@ -118,6 +134,9 @@ def run(args: argparse.Namespace, pool: SimWorkers | None) -> None:
             v = None if e["variant"] == "default" else e["variant"]
             b = "none" if e["policy"] == "pose-oracle" else e["correspondence"]
             done[(e["policy"], b, e["num_demos"], e["task"], v, e["cross_view"], e["trials"])] = e
+    planned = {(policy, backend, k, task, variant, args.cross_view, args.trials)
+               for policy, backend, k in rows for task, variant in cols}
+    others = [e for key, e in done.items() if key not in planned]  # other cells stay in the JSON
     for policy, backend, k in rows:
         for task, variant in cols:
             key = (policy, backend, k, task, variant, args.cross_view, args.trials)
@@ -134,7 +153,7 @@ def run(args: argparse.Namespace, pool: SimWorkers | None) -> None:
                                   policy=policy, correspondence=backend if backend != "none" else "oracle",
                                   num_demos=k, variant=variant, cross_view=args.cross_view, workers=pool)
             entry = {**res.summary(), "cross_view": args.cross_view, "latency": latency_split(res),
-                     "ci95": wilson(res.successes, res.trials), "seed": args.seed,
+                     "ci95": wilson(res.successes, res.trials), "seed": args.seed, "commit": code,
                      "wall_s": time.perf_counter() - t0,
                      "failures": [r.reason for r in res.results if not r.success],
                      "trials_log": res.to_dict()["results"]}
@@ -144,7 +163,7 @@ def run(args: argparse.Namespace, pool: SimWorkers | None) -> None:
             cell[(policy, backend, k, task, variant)] = res.success_rate
             print(f"{policy:11s} {backend:7s} k={k:2d} {task}{':' + variant if variant else '':12s} "
                   f"{res.successes}/{res.trials}  decision {res.mean_decision_s:.2f}s", flush=True)
-            path.write_text(json.dumps({"rows": results, "workers": args.workers,
+            path.write_text(json.dumps({"rows": others + results, "workers": args.workers,
                                         "wall_s": time.perf_counter() - t_start}, indent=2, default=float))
     header = [f"{t}{' (' + v + ')' if v else ''}" for t, v in cols]
     print("\n| policy | correspondence | demos | " + " | ".join(header) + " |")
