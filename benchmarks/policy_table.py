@@ -69,11 +69,14 @@ def demos_for(root: Path, task: str) -> Path:
 def commit() -> str:
     """The code's git commit (``+dirty``: uncommitted changes to the code), so each cell says what ran."""
     here = Path(__file__).parent
+    code = ["--", ":(top)src", ":(top)benchmarks/*.py"]
+
+    def git(*a: str) -> str:
+        return subprocess.run(["git", *a], cwd=here, capture_output=True, text=True, check=True).stdout.strip()
+
     try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here, capture_output=True,
-                              text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ":(top)src", ":(top)benchmarks/*.py"], cwd=here,
-                               capture_output=True, text=True, check=True).stdout.strip()
+        head = git("rev-parse", "--short", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no", *code)
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return head + ("+dirty" if dirty else "")
