@@ -72,7 +72,8 @@ def commit() -> str:
     code = ["--", ":(top)src", ":(top)benchmarks/*.py"]
 
     def git(*a: str) -> str:
-        return subprocess.run(["git", *a], cwd=here, capture_output=True, text=True, check=True).stdout.strip()
+        out = subprocess.run(["git", *a], cwd=here, capture_output=True, text=True, check=True)
+        return out.stdout.strip()
 
     try:
         head = git("rev-parse", "--short", "HEAD")
