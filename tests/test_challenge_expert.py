@@ -7,6 +7,8 @@ import pytest
 
 from tether.sim.challenge import CHALLENGE_TASK_NAMES
 from tether.sim.challenge.config import scene_for
+from tether.sim.challenge.tasks import held
+from tether.sim.evaluation import trial_rng
 from tether.sim.expert import ScriptedExpert
 from tether.sim.world import SimWorld
 
@@ -45,6 +47,24 @@ def test_demos_vary_and_have_two_toggles(task_world) -> None:
         g = p[:, 7] >= 0.5
         assert int(np.sum(g[1:] != g[:-1])) == 2
         assert not g[-1]
+
+
+def test_tape_stays_in_the_pads_while_carried() -> None:
+    """A scene where a 2-4 mm deep pinch let the roll slip out of the pads on the way to the hook
+    (a policy-table trial scene of seed 5): the roll is held from the close to the open."""
+    task = "hang-tape"
+    with SimWorld(scene_for(task), render=False, cameras=[]) as w:
+        rng = trial_rng(5, 0)
+        w.truth.reset_scene(rng, task)
+        start = w.truth.snapshot()
+        plan = ScriptedExpert(w, rng).plan(task)
+        closed = np.flatnonzero(plan[:, 7] >= 0.5)
+        for t, a in enumerate(plan):
+            w.step(a)
+            if closed[0] + 10 <= t <= closed[-1]:
+                assert held(w, "tape"), f"the roll slipped out at step {t}"
+        o = w.truth.evaluate(task, start)
+        assert o.success, o.reason
 
 
 @pytest.mark.slow
