@@ -32,11 +32,17 @@ def test_default_config_reproduces_the_play_setup():
         (lambda d: d["cameras"]["left"].__setitem__("width", 641), "cameras.left: width and height"),
         (lambda d: d["cameras"]["left"].pop("look_at"), "cameras.left.look_at: missing"),
         (lambda d: d["workspace"].__setitem__("min", [0, 0]), "workspace.min: must be a list of 3"),
+        (lambda d: d["workspace"].__setitem__("mn", [0, 0, 0]), "workspace.mn: unknown field"),
         (lambda d: d["scene"].__setitem__("fruit", "banana"), "scene.fruit: no object named"),
         (lambda d: d["objects"]["apple"].__setitem__("colour", [1, 0, 0]), "objects.apple.colour"),
         (lambda d: d["table"].__setitem__("color", [2, 0, 0]), "table.color"),
         (lambda d: d["sim"].__setitem__("control_hz", 0), "sim.control_hz"),
         (lambda d: d["variants"].__setitem__("x", {"fruit": "bowl"}), "variants.x.fruit"),
+        (lambda d: d["shelf"].__setitem__("y_range", [0.3, 0.3]),
+         "shelf.y_range: must be [low, high] with low < high"),
+        (lambda d: d["placement"].__setitem__("yaw_range", [10, -10]),
+         "placement.yaw_range: must be [low, high] with low <= high"),
+        (lambda d: d["placement"].__setitem__("distractors", -1), "placement.distractors: must be >= 0"),
     ],
 )
 def test_bad_config_names_the_field(mutate, message):
@@ -71,3 +77,13 @@ def test_fingerprint_names_the_world_not_the_roles():
     d = _default()
     d["cameras"]["left"]["fovy"] = 55.0
     assert parse_config(d).fingerprint() != cfg.fingerprint()
+
+
+def test_a_placement_range_may_be_a_single_value():
+    """Objects are drawn from regions and the yaw range, so [v, v] fixes the value; the shelf's
+    extent is a size and must not be empty (above)."""
+    d = _default()
+    d["placement"]["yaw_range"] = [0.0, 0.0]
+    d["placement"]["regions"]["table"]["x"] = [0.4, 0.4]
+    cfg = parse_config(d)
+    assert cfg.yaw_range == (0.0, 0.0) and cfg.regions["table"].x == (0.4, 0.4)
