@@ -7,7 +7,7 @@ mkdir -p $R
 uptime
 cd /work/wt/bench-before && /usr/bin/time -v env PYTHONPATH=$PWD/src /work/main/.venv/bin/python benchmarks/play.py --out $R/before --attempts 20 --seed 7 --demos /work/main/runs/bench/before20/demos > $R/before.log 2>&1
 uptime
-cd /work/main && /usr/bin/time -v /work/main/.venv/bin/python /tmp/lead/final/noiseless.py $R/after_noiseless 20 > $R/after_noiseless.log 2>&1
+cd /work/main && /usr/bin/time -v /work/main/.venv/bin/python benchmarks/results/play_rate/scripts/noiseless_play.py $R/after_noiseless 20 /work/main/runs/bench/rate2/after_noiseless/play/demos > $R/after_noiseless.log 2>&1
 uptime
 cd /work/main && /usr/bin/time -v /work/main/.venv/bin/python benchmarks/play.py --out $R/after_vision --attempts 20 --seed 7 --stack vision --demos /work/main/runs/bench/v10/demos > $R/after_vision.log 2>&1
 uptime
