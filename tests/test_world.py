@@ -187,3 +187,14 @@ def test_camera_sensor_adds_the_configured_noise_and_is_reproducible(camera_worl
     assert abs(noise.std() - c.read_noise) < 0.25 * c.read_noise, (noise.std(), resid.std())
     w.seed_noise(6)
     assert not np.array_equal(w.render([cam])[cam], a)
+
+
+def test_render_refuses_an_out_array_it_cannot_write_into(camera_world):
+    """A strided or mis-shaped destination would silently receive nothing: it is an error."""
+    w = camera_world
+    h, wd = w.config.cameras["left"].height, w.config.cameras["left"].width
+    strided = np.zeros((h, wd * 2, 3), np.uint8)[:, ::2]
+    with pytest.raises(SimError, match="C-contiguous uint8"):
+        w.render(["left"], out={"left": strided})
+    with pytest.raises(SimError, match="shape"):
+        w.render(["left"], out={"left": np.zeros((h, wd + 2, 3), np.uint8)})

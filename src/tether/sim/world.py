@@ -60,6 +60,22 @@ HOME_SETTLE_S = 0.3  # s held at home before the next observation
 _world_ids = itertools.count()
 
 
+
+@dataclass
+class _Scratch:
+    """One camera's reusable frames: the raw render, and the sensor's noise and gained image
+    (float32, one channel of H x 3W, as OpenCV draws them)."""
+
+    raw: NDArray[np.uint8]
+    noise: NDArray[np.float32]
+    scaled: NDArray[np.float32]
+
+    @classmethod
+    def of(cls, height: int, width: int) -> _Scratch:
+        flat = (height, width * 3)
+        return cls(np.empty((height, width, 3), np.uint8), np.empty(flat, np.float32),
+                   np.empty(flat, np.float32))
+
 class SimWorld:
     """MuJoCo world built from a scene config. Not thread-safe; one per process or thread."""
 
@@ -105,8 +121,7 @@ class SimWorld:
             if c not in cfg.cameras:
                 raise SimError(f"unknown camera {c!r}; the config has {', '.join(cfg.cameras)}")
         self._renderers: dict[str, mujoco.Renderer] = {}
-        self._raw: dict[str, NDArray[np.uint8]] = {}  # per-camera scratch render
-        self._scratch: dict[str, tuple[NDArray[np.float32], NDArray[np.float32]]] = {}  # sensor noise, gain
+        self._scratch: dict[str, _Scratch] = {}  # per camera: the raw render, the sensor's noise and gain
         self.frame_pool = FramePool()  # rollouts' frame memory, reused
         self.render_enabled = render
         self._camera_rng = np.random.default_rng(noise_seed)
@@ -383,10 +398,12 @@ class SimWorld:
             r = self._renderer(cam)
             r.update_scene(self.data, camera=cam)
             dst = None if out is None else out[cam]
-            raw = self._raw.get(cam)
-            if raw is None:
-                raw = self._raw[cam] = np.empty((r.height, r.width, 3), np.uint8)
-            r.render(out=raw)  # a scratch frame per camera: the sensor writes the image elsewhere
+            if dst is not None and (dst.shape != (r.height, r.width, 3) or dst.dtype != np.uint8
+                                    or not dst.flags.c_contiguous):
+                raise SimError(f"render out[{cam!r}] must be a C-contiguous uint8 array of shape "
+                               f"{(r.height, r.width, 3)}, got {dst.dtype} {dst.shape}")
+            raw = self._buffers(cam, r.height, r.width).raw
+            r.render(out=raw)  # the scratch frame: the sensor writes the image elsewhere
             images[cam] = self._sensor(cam, raw, dst)
         return images
 
@@ -407,7 +424,8 @@ class SimWorld:
         g = 1.0 + c.gain_jitter * float(np.clip(rng.standard_normal(), -3, 3))
         h, w, ch = img.shape
         flat = img.reshape(h, w * ch)  # one channel: cv2 draws noise for every value
-        noise, scaled = self._sensor_scratch(cam, flat.shape)  # no fresh 4 MB arrays per frame
+        buf = self._buffers(cam, h, w)  # no fresh 4 MB arrays per frame
+        noise, scaled = buf.noise, buf.scaled
         if c.read_noise > 0:
             cv2.setRNGSeed(int(rng.integers(2**31 - 1)))
             cv2.randn(noise, 0.0, float(c.read_noise))
@@ -417,12 +435,11 @@ class SimWorld:
         cv2.add(scaled, noise, dst=dst.reshape(h, w * ch), dtype=cv2.CV_8U)
         return dst
 
-    def _sensor_scratch(self, cam: str, shape: tuple[int, ...]
-                        ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        bufs = self._scratch.get(cam)
-        if bufs is None or bufs[0].shape != shape:
-            bufs = self._scratch[cam] = (np.empty(shape, np.float32), np.empty(shape, np.float32))
-        return bufs
+    def _buffers(self, cam: str, height: int, width: int) -> _Scratch:
+        buf = self._scratch.get(cam)
+        if buf is None or buf.raw.shape[:2] != (height, width):
+            buf = self._scratch[cam] = _Scratch.of(height, width)
+        return buf
 
     def seed_noise(self, seed: int | Sequence[int]) -> None:
         """Restart the camera noise and the light's drift from ``seed``, lights included: an
