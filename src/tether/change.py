@@ -31,7 +31,8 @@ class ChangeConfig:
     sample_step: int = 4  # pixel stride for the gain and noise estimates (speed)
 
 
-def _smooth(img: NDArray[np.uint8], cfg: ChangeConfig) -> NDArray[np.float32]:
+def smooth(img: NDArray[np.uint8], cfg: ChangeConfig) -> NDArray[np.float32]:
+    """The image as float32, lightly blurred against read noise: the input of every comparison."""
     f = img.astype(np.float32)
     if cfg.blur_px > 1:
         f = cv2.GaussianBlur(f, (cfg.blur_px, cfg.blur_px), 0)
@@ -56,8 +57,21 @@ def residual(a: NDArray[np.uint8], b: NDArray[np.uint8], cfg: ChangeConfig | Non
     cfg = cfg or ChangeConfig()
     if a.shape != b.shape:
         raise ValueError(f"images of one camera differ in size: {a.shape} vs {b.shape}")
-    fa, fb = _smooth(a, cfg), _smooth(b, cfg)
-    r = np.abs(fb - gain(fa, fb, cfg.sample_step) * fa).max(axis=-1)
+    return residual_smoothed(smooth(a, cfg), smooth(b, cfg), cfg)
+
+
+def residual_smoothed(fa: NDArray[np.float32], fb: NDArray[np.float32], cfg: ChangeConfig
+                      ) -> tuple[NDArray[np.float32], float]:
+    """:func:`residual` of two images already passed through :func:`smooth` (a caller that compares
+    one image with many keeps its smoothed copy)."""
+    if fa.shape != fb.shape:
+        raise ValueError(f"images of one camera differ in size: {fa.shape} vs {fb.shape}")
+    g = gain(fa, fb, cfg.sample_step)
+    # max over channels of |b - g a|, one plane at a time (numpy's reduction over a last axis of
+    # 3 is several times slower; the values are the same)
+    r = np.abs(fb[..., 0] - g[0] * fa[..., 0])
+    for c in range(1, fa.shape[-1]):
+        np.maximum(r, np.abs(fb[..., c] - g[c] * fa[..., c]), out=r)
     s = r[:: cfg.sample_step, :: cfg.sample_step]
     # most pixels are unchanged: their spread is the noise (MAD of a one-sided residual)
     sigma = 1.4826 * float(np.median(np.abs(s - np.median(s))))
@@ -67,7 +81,15 @@ def residual(a: NDArray[np.uint8], b: NDArray[np.uint8], cfg: ChangeConfig | Non
 def changed(a: NDArray[np.uint8], b: NDArray[np.uint8], cfg: ChangeConfig | None = None) -> BoolArray:
     """Pixels where ``b`` really differs from ``a`` (same camera), without isolated specks."""
     cfg = cfg or ChangeConfig()
-    r, thr = residual(a, b, cfg)
+    return _mask(*residual(a, b, cfg), cfg)
+
+
+def changed_smoothed(fa: NDArray[np.float32], fb: NDArray[np.float32], cfg: ChangeConfig) -> BoolArray:
+    """:func:`changed` of two images already passed through :func:`smooth`."""
+    return _mask(*residual_smoothed(fa, fb, cfg), cfg)
+
+
+def _mask(r: NDArray[np.float32], thr: float, cfg: ChangeConfig) -> BoolArray:
     mask = (r > thr).astype(np.uint8)
     if cfg.speck_px > 1:
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((cfg.speck_px, cfg.speck_px), np.uint8))

@@ -16,6 +16,7 @@ instead of describing it, and the RootSIFT derived from them is bit-identical to
 from __future__ import annotations
 
 import hashlib
+import threading
 import warnings
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -25,7 +26,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from tether.change import ChangeConfig
+from tether.change import ChangeConfig, changed_smoothed, smooth
 from tether.change import changed as changed_pixels
 from tether.correspondence.base import MatchResult, View, check_pixels, inside
 from tether.correspondence.feature_cache import CachedFeatures
@@ -60,10 +61,14 @@ def change_mask(source: NDArray[np.uint8], target: NDArray[np.uint8],
     """
     if source.shape != target.shape:
         return None
-    changed = changed_pixels(source, target, cfg.change).astype(np.uint8)
-    r = max(1, round(cfg.dilation_px * source.shape[1] / cfg.reference_width))
+    return _grown(changed_pixels(source, target, cfg.change), cfg)
+
+
+def _grown(changed: BoolArray, cfg: ChangeMaskConfig) -> BoolArray | None:
+    """The changed pixels dilated by the patch radius, or None when too much changed."""
+    r = max(1, round(cfg.dilation_px * changed.shape[1] / cfg.reference_width))
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-    mask = cv2.dilate(changed, kernel).astype(bool)
+    mask = cv2.dilate(changed.astype(np.uint8), kernel).astype(bool)
     if mask.mean() > cfg.max_fraction:
         return None
     return mask
@@ -208,18 +213,96 @@ class _DenseGrid:
         self.full = level.to_full(self.lvl.astype(np.float64))
         self.done = np.zeros(len(self.lvl), bool)
         self.desc = np.zeros((len(self.lvl), 128 * len(level.planes)), np.float16)
+        self._lock = threading.Lock()
 
     def describe(self, sift: cv2.SIFT, level: _Level, idx: IntArray) -> NDArray[np.float32]:
-        need = idx[~self.done[idx]]
-        if len(need):
-            self.desc[need] = _root_sift(sift, level, self.lvl[need])
-            self.done[need] = True
-        return self.desc[idx].astype(np.float32)
+        with self._lock:
+            need = idx[~self.done[idx]]
+            if len(need):
+                # cast, then scatter: a scatter that casts float32 to float16 itself is ~10x slower
+                self.desc[need] = _root_sift(sift, level, self.lvl[need]).astype(np.float16)
+                self.done[need] = True
+            return self.desc[idx].astype(np.float32)
 
     def fill(self, desc: NDArray[np.float32]) -> None:
         """Set every point's descriptor at once (a whole grid described or loaded)."""
         self.desc[:] = desc
         self.done[:] = True
+
+
+class _PixelDescriptors:
+    """OpenCV's raw SIFT histograms of one level, described on demand and kept by pixel.
+
+    A descriptor at a pixel does not depend on the crop it was described in (the crop's margin
+    covers the descriptor's reach and the blur's; a test checks it), so each pixel of an image is
+    described once however many demos or decisions ask for it. Histograms are kept as uint8
+    (OpenCV's own values, exact); at most ``max_pixels`` per image, after which it starts afresh.
+    """
+
+    def __init__(self, level: _Level, max_pixels: int) -> None:
+        self.level = level
+        self.max_pixels = max_pixels
+        self.row = np.full(level.shape, -1, np.int32)  # pixel -> row of ``raw``, -1: not yet
+        self.raw = np.zeros((0, 128 * len(level.planes)), np.uint8)
+        self.count = 0
+        self._lock = threading.Lock()  # one image in both camera threads must not corrupt it
+
+    def describe(self, sift: cv2.SIFT, pts: IntArray) -> NDArray[np.float32]:
+        """RootSIFT at integer pixels (u, v) of the level, bit-identical to :func:`_root_sift`."""
+        with self._lock:
+            return self._describe(sift, pts)
+
+    def _describe(self, sift: cv2.SIFT, pts: IntArray) -> NDArray[np.float32]:
+        n_planes = len(self.level.planes)
+        if len(pts) == 0:
+            return np.zeros((0, self.raw.shape[1]), np.float32)
+        rows = self.row[pts[:, 1], pts[:, 0]]
+        missing = rows < 0
+        if missing.any():
+            new = np.unique(pts[missing], axis=0)
+            if self.count + len(new) > self.max_pixels:  # full: forget, keep only what is asked now
+                self.row.fill(-1)
+                self.count = 0
+                new = np.unique(pts, axis=0)
+                if len(new) > self.max_pixels:  # more than fits at all: describe without keeping
+                    return _root_sift(sift, self.level, pts)
+            raw = _raw_sift(sift, self.level, new)
+            raw_u8 = raw.astype(np.uint8)
+            if not np.array_equal(raw_u8, raw):  # an OpenCV whose histograms are not 8-bit
+                return _root_sift(sift, self.level, pts)
+            end = self.count + len(new)
+            if end > len(self.raw):
+                grown = np.zeros((min(self.max_pixels, max(end, 2 * len(self.raw), 256)), self.raw.shape[1]),
+                                 np.uint8)
+                grown[: self.count] = self.raw[: self.count]
+                self.raw = grown
+            self.raw[self.count : end] = raw_u8
+            self.row[new[:, 1], new[:, 0]] = np.arange(self.count, end, dtype=np.int32)
+            self.count = end
+            rows = self.row[pts[:, 1], pts[:, 0]]
+        return _root_from_raw(self.raw[rows], n_planes)
+
+    @property
+    def nbytes(self) -> int:
+        return self.row.nbytes + self.raw.nbytes
+
+
+class _ImageFeatures:
+    """Everything the matcher keeps of one image: its planes at both levels, its smoothed copy for
+    the change mask, its coarse grid and the descriptors described at its pixels so far. A scene
+    image is compared with every demo and a demo image with every scene, so all of it is computed
+    once per image, not once per match."""
+
+    def __init__(self, image: NDArray[np.uint8], cfg: SiftConfig, max_pixels: int) -> None:
+        planes = _channels(image, cfg.color)
+        patch = cfg.patch_px * image.shape[1] / cfg.reference_width
+        self.fine = _Level(planes, 1.0, patch)
+        self.coarse = _Level(planes, cfg.coarse_scale, patch)
+        self.fine_px = _PixelDescriptors(self.fine, max_pixels)
+        self.coarse_px = _PixelDescriptors(self.coarse, max_pixels)
+        self.grid: _DenseGrid | None = None
+        # made now, not when first needed: the caller's array may be a buffer it later overwrites
+        self.smoothed = smooth(image, cfg.change.change) if cfg.use_change_mask else None
 
 
 class ClassicalMatcher(CachedFeatures):
@@ -238,10 +321,12 @@ class ClassicalMatcher(CachedFeatures):
         if not 0.0 < self.config.coarse_scale <= 1.0:
             raise ValueError("coarse_scale must be in (0, 1]")
         self._sift = cv2.SIFT_create()
-        # coarse-grid descriptors per image, filled in lazily: demo images recur across decisions
-        # and the scene image across demos, so each grid point is described at most once
-        self._dense: OrderedDict[bytes, _DenseGrid] = OrderedDict()
-        self.cache_size = 24
+        # features per image, filled in lazily: demo images recur across decisions and the scene
+        # image across demos, so each plane, grid point and pixel is described at most once
+        self._images: OrderedDict[bytes, _ImageFeatures] = OrderedDict()
+        self._lock = threading.Lock()  # the two camera threads share the LRU
+        self.cache_size = 24  # images kept: 10 demos x 2 views and the two scene views
+        self.max_pixels = 16384  # described pixels kept per image and level (6 MB of LAB histograms)
 
     @staticmethod
     def image_key(image: NDArray[np.uint8]) -> bytes:
@@ -255,19 +340,31 @@ class ClassicalMatcher(CachedFeatures):
                 "patch_px": c.patch_px, "reference_width": c.reference_width,
                 "coarse_scale": c.coarse_scale, "coarse_step": c.coarse_step, "color": c.color}
 
-    def _grid(self, key: bytes, level: _Level, persistent: bool = False) -> _DenseGrid:
+    def _features(self, image: NDArray[np.uint8]) -> tuple[bytes, _ImageFeatures]:
+        """The image's kept features (made on first sight; least recently used ones are dropped)."""
+        key = self.image_key(image) + self.config.color.encode()
+        with self._lock:
+            feats = self._images.get(key)
+            if feats is not None:
+                self._images.move_to_end(key)
+                return key, feats
+        made = _ImageFeatures(image, self.config, self.max_pixels)  # outside the lock: both threads
+        with self._lock:
+            feats = self._images.setdefault(key, made)  # the other thread may have made it first
+            self._images.move_to_end(key)
+            while len(self._images) > self.cache_size:
+                self._images.popitem(last=False)
+        return key, feats
+
+    def _grid(self, key: bytes, feats: _ImageFeatures, persistent: bool = False) -> _DenseGrid:
         """The image's coarse grid; a persistent view's is filled whole when a cache is attached."""
-        grid = self._dense.get(key)
-        if grid is None:
-            grid = _DenseGrid(level, self.config.coarse_step)
+        if feats.grid is None:
+            grid = _DenseGrid(feats.coarse, self.config.coarse_step)
             if persistent and self.feature_cache is not None:
                 # the memory key already names the content, shape and colour mode: hash it short
-                self._fill_grid(grid, level, hashlib.blake2b(key, digest_size=16).hexdigest())
-            self._dense[key] = grid
-            while len(self._dense) > self.cache_size:
-                self._dense.popitem(last=False)
-        self._dense.move_to_end(key)
-        return grid
+                self._fill_grid(grid, feats.coarse, hashlib.blake2b(key, digest_size=16).hexdigest())
+            feats.grid = grid
+        return feats.grid
 
     def _fill_grid(self, grid: _DenseGrid, level: _Level, disk_key: str) -> None:
         """Load the whole grid from the feature cache, or describe it whole and store it.
@@ -295,13 +392,13 @@ class ClassicalMatcher(CachedFeatures):
 
     # --- one search direction ----------------------------------------------------------------
 
-    def _lattice(self, key: bytes, level: _Level, full_shape: tuple[int, int], centers: FloatArray,
-                 radius: float, region: BoolArray | None, persistent: bool = False
+    def _lattice(self, key: bytes, feats: _ImageFeatures, centers: FloatArray, radius: float,
+                 region: BoolArray | None, persistent: bool = False
                  ) -> tuple[IntArray, FloatArray, NDArray[np.float32]]:
         """Coarse grid points worth considering (level px, full-resolution px, descriptors)."""
-        grid = self._grid(key, level, persistent)
+        grid = self._grid(key, feats, persistent)
         lvl, full = grid.lvl, grid.full
-        fh, fw = full_shape
+        fh, fw = feats.fine.shape
         fi = np.clip(np.round(full).astype(np.int64), 0, [fw - 1, fh - 1])
         keep = np.ones(len(lvl), bool)
         if region is not None:
@@ -312,9 +409,9 @@ class ClassicalMatcher(CachedFeatures):
                 near |= np.hypot(full[:, 0] - c[0], full[:, 1] - c[1]) <= radius
             keep &= near
         idx = np.flatnonzero(keep)
-        return lvl[idx], full[idx], grid.describe(self._sift, level, idx)
+        return lvl[idx], full[idx], grid.describe(self._sift, feats.coarse, idx)
 
-    def _find(self, key: bytes, coarse: _Level, fine: _Level, centers: FloatArray,
+    def _find(self, key: bytes, feats: _ImageFeatures, centers: FloatArray,
               q_coarse: NDArray[np.float32],
               q_fine: NDArray[np.float32], region: BoolArray | None, radius: float,
               persistent: bool = False) -> tuple[IntArray, FloatArray, FloatArray, NDArray[np.float32]]:
@@ -325,8 +422,8 @@ class ClassicalMatcher(CachedFeatures):
         """
         cfg = self.config
         k = len(centers)
-        shape = fine.shape
-        _, full, d_coarse = self._lattice(key, coarse, shape, centers, radius, region, persistent)
+        shape = feats.fine.shape
+        _, full, d_coarse = self._lattice(key, feats, centers, radius, region, persistent)
         sep = max(2.0, 0.5 * cfg.patch_px * shape[1] / cfg.reference_width)
         starts: list[list[IntArray]] = []
         for i in range(k):
@@ -343,7 +440,7 @@ class ClassicalMatcher(CachedFeatures):
         offsets = np.column_stack([ox.ravel(), oy.ravel()]).astype(np.int64)
         h, w = shape
         windows = [np.clip(st + offsets, 0, [w - 1, h - 1]) for row in starts for st in row]
-        d_fine = _root_sift(self._sift, fine, np.concatenate(windows))
+        d_fine = feats.fine_px.describe(self._sift, np.concatenate(windows))
         n_off = len(offsets)
         best_px = np.zeros((k, 2), np.int64)
         sub = np.zeros((k, 2))
@@ -377,36 +474,32 @@ class ClassicalMatcher(CachedFeatures):
         ok = inside(px, source)
         if not ok.any():
             return MatchResult(out, np.zeros(len(px)))
-        mask = change_mask(source.image, target.image, cfg.change) if cfg.use_change_mask else None
         same_camera = source.image.shape == target.image.shape
         q_int = np.round(px).astype(np.int64)
+        tw = target.image.shape[1]
+        radius = cfg.search_radius_fraction * tw if same_camera else np.inf
+        s_key, s = self._features(source.image)
+        t_key, t = self._features(target.image)
+        mask = None
+        if cfg.use_change_mask and same_camera:
+            assert s.smoothed is not None and t.smoothed is not None
+            mask = _grown(changed_smoothed(s.smoothed, t.smoothed, cfg.change.change), cfg.change)
         conf, todo = split_unchanged(px, ok, mask)
         if len(todo) == 0:
             return MatchResult(out, conf)
 
-        tw = target.image.shape[1]
-        radius = cfg.search_radius_fraction * tw if same_camera else np.inf
-        sw = source.image.shape[1]
-        s_planes, t_planes = _channels(source.image, cfg.color), _channels(target.image, cfg.color)
-        s_fine = _Level(s_planes, 1.0, cfg.patch_px * sw / cfg.reference_width)
-        t_fine = _Level(t_planes, 1.0, cfg.patch_px * tw / cfg.reference_width)
-        s_coarse = _Level(s_planes, cfg.coarse_scale, cfg.patch_px * sw / cfg.reference_width)
-        t_coarse = _Level(t_planes, cfg.coarse_scale, cfg.patch_px * tw / cfg.reference_width)
-
         q = px[todo]
         qi = q_int[todo]
-        qc = np.round(s_coarse.to_level(q)).astype(np.int64)
-        q_coarse = _root_sift(self._sift, s_coarse, qc)
-        q_fine = _root_sift(self._sift, s_fine, qi)
-        s_key = self.image_key(source.image) + cfg.color.encode()
-        t_key = self.image_key(target.image) + cfg.color.encode()
-        t_px, t_sub, sim, t_desc = self._find(t_key, t_coarse, t_fine, q, q_coarse, q_fine, mask, radius,
+        qc = np.round(s.coarse.to_level(q)).astype(np.int64)
+        q_coarse = s.coarse_px.describe(self._sift, qc)
+        q_fine = s.fine_px.describe(self._sift, qi)
+        t_px, t_sub, sim, t_desc = self._find(t_key, t, q, q_coarse, q_fine, mask, radius,
                                               target.persistent)
 
         # back-match: the target patch, searched for in the source, should land on the query
-        tc = np.round(t_coarse.to_level(t_px.astype(np.float64))).astype(np.int64)
-        b_coarse = _root_sift(self._sift, t_coarse, tc)
-        b_px, _, _, _ = self._find(s_key, s_coarse, s_fine, t_px.astype(np.float64), b_coarse, t_desc,
+        tc = np.round(t.coarse.to_level(t_px.astype(np.float64))).astype(np.int64)
+        b_coarse = t.coarse_px.describe(self._sift, tc)
+        b_px, _, _, _ = self._find(s_key, s, t_px.astype(np.float64), b_coarse, t_desc,
                                    mask, radius, source.persistent)
         back_err = np.hypot(*(b_px - qi).T)
         factor = np.where(back_err <= cfg.back_tolerance_px, 1.0, cfg.back_penalty)
