@@ -183,6 +183,13 @@ def _root_sift(sift: cv2.SIFT, level: _Level, pts: IntArray) -> NDArray[np.float
     return _root_from_raw(_raw_sift(sift, level, pts), len(level.planes))
 
 
+def _dot_rows(a: NDArray[np.float32], v: NDArray[np.float32]) -> NDArray[np.float32]:
+    """``a @ v`` without BLAS: numpy's own loop is as fast single-threaded, gives each row the same
+    bits whatever the other rows, and does not start BLAS threads; those spin against the other
+    camera's thread (and anything else on a busy machine), 25x slower on 2 loaded cores."""
+    return np.einsum("ij,j->i", a, v)
+
+
 def _parabola_offset(left: float, mid: float, right: float) -> float:
     """Sub-pixel peak offset in [-0.5, 0.5] from three samples around a maximum."""
     denom = left - 2.0 * mid + right
@@ -431,7 +438,7 @@ class ClassicalMatcher(CachedFeatures):
             if len(sel) == 0:  # nothing to search: stay put and let the fine pass decide
                 starts.append([np.round(centers[i]).astype(np.int64)])
                 continue
-            sims = d_coarse[sel] @ q_coarse[i]
+            sims = _dot_rows(d_coarse[sel], q_coarse[i])
             best = _peaks(sims, full[sel], cfg.coarse_candidates, sep)
             starts.append([np.round(full[sel[j]]).astype(np.int64) for j in best])
         # one fine window per start, all described in a single call
@@ -452,7 +459,7 @@ class ClassicalMatcher(CachedFeatures):
             for _ in row:
                 win, dw = windows[j], d_fine[j * n_off : (j + 1) * n_off]
                 j += 1
-                sims = (dw @ q_fine[i]).astype(np.float64)
+                sims = _dot_rows(dw, q_fine[i]).astype(np.float64)
                 a = int(np.argmax(sims))
                 if sims[a] <= best:
                     continue
