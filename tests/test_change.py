@@ -57,3 +57,25 @@ def test_the_floor_keeps_faint_differences_out():
     b[50:80, 50:80] += 6  # fainter than the floor
     m = changed(a, np.clip(b, 0, 255).astype(np.uint8), ChangeConfig(floor=10.0))
     assert not m.any()
+
+
+def test_smoothed_once_gives_the_same_residual_and_mask():
+    """A caller comparing one image with many smooths it once; the answer is the same, and equals
+    the plain per-pixel max over channels."""
+    from tether.change import changed_smoothed, residual, residual_smoothed, smooth
+
+    rng = np.random.default_rng(4)
+    a = _camera(_scene(), rng)
+    b = _camera(_scene(), rng, g=1.03)
+    b[60:120, 100:180] = 30  # something moved
+    cfg = ChangeConfig()
+    fa, fb = smooth(a, cfg), smooth(b, cfg)
+    r, thr = residual(a, b, cfg)
+    r2, thr2 = residual_smoothed(fa, fb, cfg)
+    np.testing.assert_array_equal(r, r2)
+    assert thr == thr2
+    np.testing.assert_array_equal(r, np.abs(fb - gain(fa, fb, cfg.sample_step) * fa).max(axis=-1))
+    np.testing.assert_array_equal(changed(a, b, cfg), changed_smoothed(fa, fb, cfg))
+    assert changed(a, b, cfg)[90, 140]
+    with pytest.raises(ValueError, match="differ in size"):
+        residual_smoothed(fa, fb[:100], cfg)

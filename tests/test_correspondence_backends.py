@@ -165,6 +165,66 @@ def test_sift_empty_query(pair, sift):
     assert r.pixels.shape == (0, 2) and r.confidence.shape == (0,)
 
 
+def test_sift_pixel_descriptors_do_not_depend_on_the_crop(pair):
+    """Descriptors kept by pixel equal fresh ones whatever else was described with them."""
+    from tether.correspondence import classical
+
+    src, _ = pair
+    planes = classical._channels(src.image, "lab")
+    rng = np.random.default_rng(0)
+    sift = cv2.SIFT_create()
+    for scale in (1.0, 0.5):
+        level = classical._Level(planes, scale, 32.0 * W / 640)
+        h, w = level.shape
+        pts = np.column_stack([rng.integers(0, w, 60), rng.integers(0, h, 60)]).astype(np.int64)
+        pts[:4] = [[0, 0], [w - 1, h - 1], [0, h - 1], [w - 1, 0]]  # corners: clipped crops
+        kept = classical._PixelDescriptors(level, max_pixels=1000)
+        kept.describe(sift, pts[::3])  # some first, in their own (smaller) crop
+        got = kept.describe(sift, pts)
+        one_by_one = np.concatenate([classical._root_sift(sift, level, p[None]) for p in pts])
+        np.testing.assert_array_equal(got, one_by_one)
+        np.testing.assert_array_equal(got, classical._root_sift(sift, level, pts))
+        assert kept.count == len(np.unique(pts, axis=0))
+
+
+def test_sift_pixel_descriptors_are_bounded(pair):
+    from tether.correspondence import classical
+
+    src, _ = pair
+    level = classical._Level(classical._channels(src.image, "lab"), 1.0, 32.0 * W / 640)
+    sift = cv2.SIFT_create()
+    kept = classical._PixelDescriptors(level, max_pixels=50)
+    rng = np.random.default_rng(1)
+    for _ in range(6):
+        pts = np.column_stack([rng.integers(0, W, 20), rng.integers(0, H, 20)]).astype(np.int64)
+        np.testing.assert_array_equal(kept.describe(sift, pts), classical._root_sift(sift, level, pts))
+        assert kept.count <= 50 and len(kept.raw) <= 50
+        assert (kept.row >= 0).sum() == kept.count
+    many = np.column_stack([np.arange(80) % W, np.arange(80) // W]).astype(np.int64)
+    np.testing.assert_array_equal(kept.describe(sift, many), classical._root_sift(sift, level, many))
+    assert kept.count <= 50  # more than fit at once: described, not kept
+
+
+def test_sift_results_do_not_depend_on_what_it_saw_before(pair):
+    """A matcher that kept features of other scenes answers exactly as a fresh one; images kept
+    are bounded by cache_size."""
+    src, tgt = pair
+    q = _inner_queries()
+    fresh = ClassicalMatcher().match(src, q, tgt)
+    used = ClassicalMatcher()
+    used.cache_size = 3
+    rng = np.random.default_rng(2)
+    for k in range(4):
+        other = tgt.image.copy()
+        other[rng.integers(0, H - 40) :, rng.integers(0, W - 40) :][:40, :40] = 200 - 30 * k
+        used.match(src, q, View(other, "left"))
+        used.match(View(other, "left"), q, src)
+        assert len(used._images) <= 3
+    r = used.match(src, q, tgt)
+    np.testing.assert_array_equal(r.pixels, fresh.pixels)
+    np.testing.assert_array_equal(r.confidence, fresh.confidence)
+
+
 # --- registry ----------------------------------------------------------------------------------
 
 

@@ -198,13 +198,6 @@ def test_sift_identical_with_and_without_disk_cache(tmp_path, images, monkeypatc
     demo, scene = images
     src, tgt = View(demo, "left", persistent=True), View(scene, "left")
     plain = _sift(None).match(src, QUERIES, tgt)
-    cache = FeatureCache(tmp_path)
-    cold = _sift(cache).match(src, QUERIES, tgt)
-    files = list(tmp_path.rglob("*.npz"))
-    assert len(files) == 1  # the demo's whole grid; the scene stays lazy and in memory
-    stored = np.load(files[0])["raw"]
-    assert stored.dtype == np.uint8 and stored.shape[1] == 3 * 128
-    # a fresh matcher loads the demo grid instead of describing it
     sizes: list[int] = []
     real = classical._raw_sift
 
@@ -213,13 +206,45 @@ def test_sift_identical_with_and_without_disk_cache(tmp_path, images, monkeypatc
         return real(sift, level, pts)
 
     monkeypatch.setattr(classical, "_raw_sift", counting)
+    cache = FeatureCache(tmp_path)
+    cold = _sift(cache).match(src, QUERIES, tgt)
+    cold_points = sum(sizes)
+    files = list(tmp_path.rglob("*.npz"))
+    assert len(files) == 1  # the demo grid's described part; the scene stays lazy and in memory
+    with np.load(files[0]) as z:
+        idx, raw = z["idx"], z["raw"]
+    assert raw.dtype == np.uint8 and raw.shape == (len(idx), 3 * 128)
+    whole = len(ClassicalMatcher()._grid(b"k", classical._ImageFeatures(demo, SiftConfig(), 10), False).lvl)
+    assert 0 < len(idx) < whole  # lazy: only what the search needed, not the whole grid
+    # a fresh matcher loads those points instead of describing them again, and nothing else changes
+    sizes.clear()
     warm = _sift(cache).match(src, QUERIES, tgt)
-    assert max(sizes) < len(stored)  # no call described the whole grid again
+    assert sum(sizes) == cold_points - len(idx)
     for r in (cold, warm):
         np.testing.assert_array_equal(r.pixels, plain.pixels)
         np.testing.assert_array_equal(r.confidence, plain.confidence)
     err = np.linalg.norm(plain.pixels[:2] - (QUERIES[:2] + SHIFT), axis=1)
     assert np.all(err < 2.0), err  # and the matches are right
+
+
+def test_sift_stores_the_grid_again_once_it_grew(tmp_path, images):
+    demo, scene = images
+    cache = FeatureCache(tmp_path)
+    m = _sift(cache)
+    src = View(demo, "left", persistent=True)
+    m.match(src, QUERIES[:1], View(scene, "left"))
+    (path,) = tmp_path.rglob("*.npz")
+    first = len(np.load(path)["idx"])
+    # another scene in which the patch moved elsewhere: the demo's search covers new points
+    x0, y0, x1, y1 = PATCH
+    other = demo.copy()
+    other[y0:y1, x0:x1] = demo[:1, :1]
+    other[y0 - 30 : y1 - 30, x0 + 40 : x1 + 40] = demo[y0:y1, x0:x1]
+    m.match(src, QUERIES[:2], View(other, "left"))
+    grid = m._images[m.image_key(demo) + b"lab"].grid
+    assert grid is not None
+    assert grid.done.sum() - first >= max(64, first // 4)  # grown by more than a quarter ...
+    assert len(np.load(path)["idx"]) == grid.done.sum()  # ... so stored again, whole
 
 
 def test_sift_fingerprint_follows_feature_settings_only(tmp_path, images):
@@ -241,7 +266,11 @@ def test_sift_recomputes_over_a_wrong_shaped_entry(tmp_path, images):
     plain = _sift(None).match(src, QUERIES, tgt)
     _sift(cache).match(src, QUERIES, tgt)
     (path,) = tmp_path.rglob("*.npz")
-    np.savez(path, raw=np.zeros((3, 384), np.uint8))
-    r = _sift(cache).match(src, QUERIES, tgt)
-    np.testing.assert_array_equal(r.pixels, plain.pixels)
-    assert np.load(path)["raw"].shape[0] > 3  # rewritten with the real grid
+    good = len(np.load(path)["idx"])
+    for bad in ({"raw": np.zeros((3, 384), np.uint8)},  # the old whole-grid layout
+                {"idx": np.arange(3), "raw": np.zeros((3, 100), np.uint8)},
+                {"idx": np.array([0, 10**9, 2]), "raw": np.zeros((3, 384), np.uint8)}):
+        np.savez(path, **bad)
+        r = _sift(cache).match(src, QUERIES, tgt)
+        np.testing.assert_array_equal(r.pixels, plain.pixels)
+        assert len(np.load(path)["idx"]) == good  # rewritten with the real points

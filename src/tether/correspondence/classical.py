@@ -7,17 +7,19 @@ something that did not change (a shelf board) maps to itself. Inside the changed
 is matched by an upright RootSIFT descriptor of a fixed patch: a coarse dense grid first, then a
 step-1 refinement with a parabola fit, then a back-match into the source as a consistency check.
 
-Coarse-grid descriptors are kept per image. A scene image's grid is filled lazily (only points a
-search needs); a persistent (demo) view's grid, when a :class:`FeatureCache` is attached, is
-described whole once and stored on disk as OpenCV's raw uint8 histograms, so later runs load it
-instead of describing it, and the RootSIFT derived from them is bit-identical to a fresh one.
+Everything is kept per image and computed at most once: a scene image is matched against every
+demo and a demo image against every scene. That is the image's colour planes at both levels, its
+smoothed copy for the change mask, its coarse grid (filled lazily, only the points a search needs)
+and the descriptors at the pixels searched so far (a SIFT descriptor at a pixel does not depend on
+the crop it is described in). With a :class:`FeatureCache` attached, the described part of a
+persistent (demo) view's grid is stored on disk as OpenCV's raw uint8 histograms, so later runs
+load it instead of describing it again; the RootSIFT derived from them is bit-identical.
 """
 
 from __future__ import annotations
 
 import hashlib
 import threading
-import warnings
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
@@ -39,7 +41,7 @@ BoolArray = NDArray[np.bool_]
 _SIFT_SPAN_PER_SIZE = 6.0
 # Half-diagonal reach of the sampled window, as a multiple of the keypoint size.
 _SIFT_REACH_PER_SIZE = 1.5 * np.sqrt(2.0) * 2.5
-SIFT_FEATURE_VERSION = 1  # bump when the stored grid's layout or meaning changes
+SIFT_FEATURE_VERSION = 2  # bump when the stored grid's layout or meaning changes (2: described part)
 
 
 @dataclass(frozen=True)
@@ -211,30 +213,57 @@ def _peaks(scores: FloatArray, pts: IntArray, n: int, min_sep: float) -> list[in
 
 
 class _DenseGrid:
-    """The coarse lattice of one image and the descriptors computed on it so far."""
+    """The coarse lattice of one image and the descriptors computed on it so far.
 
-    def __init__(self, level: _Level, step: int) -> None:
+    ``keep_raw`` also keeps OpenCV's raw uint8 histograms of the described points, so the
+    described part can be stored on disk (a demo image's grid, with a feature cache attached).
+    """
+
+    def __init__(self, level: _Level, step: int, keep_raw: bool = False) -> None:
         h, w = level.shape
         gx, gy = np.meshgrid(np.arange(0, w, step), np.arange(0, h, step))
         self.lvl = np.column_stack([gx.ravel(), gy.ravel()]).astype(np.int64)
         self.full = level.to_full(self.lvl.astype(np.float64))
         self.done = np.zeros(len(self.lvl), bool)
-        self.desc = np.zeros((len(self.lvl), 128 * len(level.planes)), np.float16)
+        dim = 128 * len(level.planes)
+        self.desc = np.zeros((len(self.lvl), dim), np.float16)
+        # zeros: pages are only taken for rows that get described
+        self.raw = np.zeros((len(self.lvl), dim), np.uint8) if keep_raw else None
+        self.stored = 0  # points described when the grid was last stored on disk
         self._lock = threading.Lock()
 
     def describe(self, sift: cv2.SIFT, level: _Level, idx: IntArray) -> NDArray[np.float32]:
         with self._lock:
             need = idx[~self.done[idx]]
             if len(need):
+                raw = _raw_sift(sift, level, self.lvl[need])
+                if self.raw is not None:
+                    raw_u8 = raw.astype(np.uint8)
+                    if np.array_equal(raw_u8, raw):
+                        self.raw[need] = raw_u8
+                    else:  # an OpenCV whose histograms are not 8-bit: nothing to store exactly
+                        self.raw = None
                 # cast, then scatter: a scatter that casts float32 to float16 itself is ~10x slower
-                self.desc[need] = _root_sift(sift, level, self.lvl[need]).astype(np.float16)
+                self.desc[need] = _root_from_raw(raw, len(level.planes)).astype(np.float16)
                 self.done[need] = True
             return self.desc[idx].astype(np.float32)
 
-    def fill(self, desc: NDArray[np.float32]) -> None:
-        """Set every point's descriptor at once (a whole grid described or loaded)."""
-        self.desc[:] = desc
-        self.done[:] = True
+    def load(self, idx: IntArray, raw: NDArray[np.uint8], n_planes: int) -> None:
+        """Set the points ``idx`` from stored raw histograms (as if described here)."""
+        with self._lock:
+            self.desc[idx] = _root_from_raw(raw, n_planes).astype(np.float16)
+            self.done[idx] = True
+            if self.raw is not None:
+                self.raw[idx] = raw
+            self.stored = int(self.done.sum())
+
+    def described(self) -> tuple[IntArray, NDArray[np.uint8]] | None:
+        """The described points and their raw histograms (None when they are not kept)."""
+        with self._lock:
+            if self.raw is None:
+                return None
+            idx = np.flatnonzero(self.done)
+            return idx, self.raw[idx]
 
 
 class _PixelDescriptors:
@@ -364,38 +393,50 @@ class ClassicalMatcher(CachedFeatures):
         return key, feats
 
     def _grid(self, key: bytes, feats: _ImageFeatures, persistent: bool = False) -> _DenseGrid:
-        """The image's coarse grid; a persistent view's is filled whole when a cache is attached."""
+        """The image's coarse grid; a persistent view's starts from its stored part, if any."""
         if feats.grid is None:
-            grid = _DenseGrid(feats.coarse, self.config.coarse_step)
-            if persistent and self.feature_cache is not None:
-                # the memory key already names the content, shape and colour mode: hash it short
-                self._fill_grid(grid, feats.coarse, hashlib.blake2b(key, digest_size=16).hexdigest())
+            stored = persistent and self.feature_cache is not None
+            grid = _DenseGrid(feats.coarse, self.config.coarse_step, keep_raw=stored)
+            if stored:
+                self._load_grid(grid, len(feats.coarse.planes), self._disk_key(key))
             feats.grid = grid
         return feats.grid
 
-    def _fill_grid(self, grid: _DenseGrid, level: _Level, disk_key: str) -> None:
-        """Load the whole grid from the feature cache, or describe it whole and store it.
+    @staticmethod
+    def _disk_key(key: bytes) -> str:
+        # the memory key already names the content, shape and colour mode: hash it short
+        return hashlib.blake2b(key, digest_size=16).hexdigest()
 
-        On a 640x480 image describing the whole grid takes about 0.37 s and loading it about
-        30 ms, but one decision's lazy search describes only ~10% of a demo's grid: the disk
-        cache roughly breaks even on SIFT's first decision and costs the full describe once.
+    def _load_grid(self, grid: _DenseGrid, n_planes: int, disk_key: str) -> None:
+        """Start a demo image's grid from the part of it stored by earlier runs.
+
+        The grid stays lazy: describing a whole 640x480 grid takes about 0.37 s, while one
+        decision's search describes about a tenth of a demo's grid, so storing only what was
+        described keeps the first decision on new demos cheap and later runs skip even that.
         """
-        n_planes = len(level.planes)
         stored = self._cache_get(disk_key)
-        if stored is not None:
-            raw = stored.get("raw")
-            if raw is not None and raw.dtype == np.uint8 and raw.shape == grid.desc.shape:
-                grid.fill(_root_from_raw(raw, n_planes))
-                return
+        if stored is None:
+            return
+        idx, raw = stored.get("idx"), stored.get("raw")
+        n, dim = grid.desc.shape
+        if (idx is not None and raw is not None and idx.ndim == 1 and raw.dtype == np.uint8
+                and raw.shape == (len(idx), dim) and np.issubdtype(idx.dtype, np.integer)
+                and (len(idx) == 0 or (idx.min() >= 0 and idx.max() < n))):
+            grid.load(idx.astype(np.int64), raw, n_planes)
+        else:
             self._cache_discard(disk_key)  # another layout under this key: describe afresh
-        raw = _raw_sift(self._sift, level, grid.lvl)
-        grid.fill(_root_from_raw(raw, n_planes))
-        raw_u8 = raw.astype(np.uint8)
-        if np.array_equal(raw_u8, raw):
-            self._cache_put(disk_key, {"raw": raw_u8})
-        else:  # an OpenCV whose histograms are not 8-bit would need another storage format
-            warnings.warn("SIFT descriptors are not 8-bit; the grid is not cached on disk",
-                          stacklevel=2)
+
+    def _store_grid(self, grid: _DenseGrid, disk_key: str) -> None:
+        """Store the described part of a demo image's grid when it has grown by a quarter."""
+        grown = int(grid.done.sum()) - grid.stored
+        if grown < max(64, grid.stored // 4):
+            return
+        part = grid.described()
+        if part is None:
+            return
+        idx, raw = part
+        grid.stored = len(idx)
+        self._cache_put(disk_key, {"idx": idx.astype(np.int32), "raw": raw})
 
     # --- one search direction ----------------------------------------------------------------
 
@@ -416,7 +457,10 @@ class ClassicalMatcher(CachedFeatures):
                 near |= np.hypot(full[:, 0] - c[0], full[:, 1] - c[1]) <= radius
             keep &= near
         idx = np.flatnonzero(keep)
-        return lvl[idx], full[idx], grid.describe(self._sift, feats.coarse, idx)
+        desc = grid.describe(self._sift, feats.coarse, idx)
+        if persistent and self.feature_cache is not None:
+            self._store_grid(grid, self._disk_key(key))
+        return lvl[idx], full[idx], desc
 
     def _find(self, key: bytes, feats: _ImageFeatures, centers: FloatArray,
               q_coarse: NDArray[np.float32],
