@@ -269,7 +269,8 @@ def test_sift_recomputes_over_a_wrong_shaped_entry(tmp_path, images):
     good = len(np.load(path)["idx"])
     for bad in ({"raw": np.zeros((3, 384), np.uint8)},  # the old whole-grid layout
                 {"idx": np.arange(3), "raw": np.zeros((3, 100), np.uint8)},
-                {"idx": np.array([0, 10**9, 2]), "raw": np.zeros((3, 384), np.uint8)}):
+                {"idx": np.array([0, 10**9, 2]), "raw": np.zeros((3, 384), np.uint8)},
+                {"idx": np.array([5, 5, 7]), "raw": np.zeros((3, 384), np.uint8)}):
         np.savez(path, **bad)
         r = _sift(cache).match(src, QUERIES, tgt)
         np.testing.assert_array_equal(r.pixels, plain.pixels)

@@ -215,8 +215,11 @@ def _peaks(scores: FloatArray, pts: IntArray, n: int, min_sep: float) -> list[in
 class _DenseGrid:
     """The coarse lattice of one image and the descriptors computed on it so far.
 
-    ``keep_raw`` also keeps OpenCV's raw uint8 histograms of the described points, so the
-    described part can be stored on disk (a demo image's grid, with a feature cache attached).
+    Descriptors are kept compactly, in the order they were described (a dense array of the whole
+    lattice would be touched sparsely, and fresh pages are costly where the kernel backs them
+    with huge pages). ``keep_raw`` also keeps OpenCV's raw uint8 histograms of the described
+    points, so the described part can be stored on disk (a demo image's grid, with a feature
+    cache attached).
     """
 
     def __init__(self, level: _Level, step: int, keep_raw: bool = False) -> None:
@@ -224,46 +227,67 @@ class _DenseGrid:
         gx, gy = np.meshgrid(np.arange(0, w, step), np.arange(0, h, step))
         self.lvl = np.column_stack([gx.ravel(), gy.ravel()]).astype(np.int64)
         self.full = level.to_full(self.lvl.astype(np.float64))
-        self.done = np.zeros(len(self.lvl), bool)
-        dim = 128 * len(level.planes)
-        self.desc = np.zeros((len(self.lvl), dim), np.float16)
-        # zeros: pages are only taken for rows that get described
-        self.raw = np.zeros((len(self.lvl), dim), np.uint8) if keep_raw else None
+        self.dim = 128 * len(level.planes)
+        self.slot = np.full(len(self.lvl), -1, np.int32)  # lattice point -> row, -1: not yet
+        self.desc = np.zeros((0, self.dim), np.float16)
+        self.raw: NDArray[np.uint8] | None = np.zeros((0, self.dim), np.uint8) if keep_raw else None
+        self.count = 0
         self.stored = 0  # points described when the grid was last stored on disk
         self._lock = threading.Lock()
 
+    @property
+    def done(self) -> BoolArray:
+        """Which lattice points are described."""
+        return self.slot >= 0
+
+    def _append(self, need: IntArray, desc: NDArray[np.float16], raw: NDArray[np.uint8] | None) -> None:
+        end = self.count + len(need)
+        if end > len(self.desc):
+            size = min(len(self.lvl), max(end, 2 * len(self.desc), 1024))
+            self.desc = _grown_rows(self.desc, self.count, size)
+            if self.raw is not None:
+                self.raw = _grown_rows(self.raw, self.count, size)
+        self.desc[self.count : end] = desc
+        if self.raw is not None and raw is not None:
+            self.raw[self.count : end] = raw
+        self.slot[need] = np.arange(self.count, end, dtype=np.int32)
+        self.count = end
+
     def describe(self, sift: cv2.SIFT, level: _Level, idx: IntArray) -> NDArray[np.float32]:
         with self._lock:
-            need = idx[~self.done[idx]]
+            need = idx[self.slot[idx] < 0]
             if len(need):
                 raw = _raw_sift(sift, level, self.lvl[need])
+                raw_u8 = None
                 if self.raw is not None:
                     raw_u8 = raw.astype(np.uint8)
-                    if np.array_equal(raw_u8, raw):
-                        self.raw[need] = raw_u8
-                    else:  # an OpenCV whose histograms are not 8-bit: nothing to store exactly
-                        self.raw = None
-                # cast, then scatter: a scatter that casts float32 to float16 itself is ~10x slower
-                self.desc[need] = _root_from_raw(raw, len(level.planes)).astype(np.float16)
-                self.done[need] = True
-            return self.desc[idx].astype(np.float32)
+                    if not np.array_equal(raw_u8, raw):  # an OpenCV whose histograms are not 8-bit
+                        self.raw = raw_u8 = None  # nothing to store exactly
+                self._append(need, _root_from_raw(raw, len(level.planes)).astype(np.float16), raw_u8)
+            return self.desc[self.slot[idx]].astype(np.float32)
 
     def load(self, idx: IntArray, raw: NDArray[np.uint8], n_planes: int) -> None:
-        """Set the points ``idx`` from stored raw histograms (as if described here)."""
+        """Set distinct points ``idx`` of a fresh grid from stored raw histograms."""
         with self._lock:
-            self.desc[idx] = _root_from_raw(raw, n_planes).astype(np.float16)
-            self.done[idx] = True
-            if self.raw is not None:
-                self.raw[idx] = raw
-            self.stored = int(self.done.sum())
+            if self.count:
+                raise RuntimeError("a grid is loaded before anything is described in it")
+            self._append(idx, _root_from_raw(raw, n_planes).astype(np.float16),
+                         raw if self.raw is not None else None)
+            self.stored = self.count
 
     def described(self) -> tuple[IntArray, NDArray[np.uint8]] | None:
         """The described points and their raw histograms (None when they are not kept)."""
         with self._lock:
             if self.raw is None:
                 return None
-            idx = np.flatnonzero(self.done)
-            return idx, self.raw[idx]
+            idx = np.flatnonzero(self.slot >= 0)
+            return idx, self.raw[self.slot[idx]]
+
+
+def _grown_rows(a: NDArray[Any], used: int, size: int) -> NDArray[Any]:
+    out = np.zeros((size, a.shape[1]), a.dtype)
+    out[:used] = a[:used]
+    return out
 
 
 class _PixelDescriptors:
@@ -418,17 +442,18 @@ class ClassicalMatcher(CachedFeatures):
         if stored is None:
             return
         idx, raw = stored.get("idx"), stored.get("raw")
-        n, dim = grid.desc.shape
+        n, dim = len(grid.lvl), grid.dim
         if (idx is not None and raw is not None and idx.ndim == 1 and raw.dtype == np.uint8
                 and raw.shape == (len(idx), dim) and np.issubdtype(idx.dtype, np.integer)
-                and (len(idx) == 0 or (idx.min() >= 0 and idx.max() < n))):
+                and (len(idx) == 0 or (idx.min() >= 0 and idx.max() < n))
+                and bool(np.all(np.diff(idx) > 0))):  # distinct, as stored
             grid.load(idx.astype(np.int64), raw, n_planes)
         else:
             self._cache_discard(disk_key)  # another layout under this key: describe afresh
 
     def _store_grid(self, grid: _DenseGrid, disk_key: str) -> None:
         """Store the described part of a demo image's grid when it has grown by a quarter."""
-        grown = int(grid.done.sum()) - grid.stored
+        grown = grid.count - grid.stored
         if grown < max(64, grid.stored // 4):
             return
         part = grid.described()
