@@ -229,7 +229,10 @@ class _DenseGrid:
         self.full = level.to_full(self.lvl.astype(np.float64))
         self.dim = 128 * len(level.planes)
         self.slot = np.full(len(self.lvl), -1, np.int32)  # lattice point -> row, -1: not yet
-        self.desc = np.zeros((0, self.dim), np.float16)
+        # RootSIFT rounded to float16 (the grid's precision, also what a stored grid gives back)
+        # but held as float32: every search reads hundreds of rows, converting them each time
+        # cost more than the memory (rows are only kept for described points)
+        self.desc = np.zeros((0, self.dim), np.float32)
         self.raw: NDArray[np.uint8] | None = np.zeros((0, self.dim), np.uint8) if keep_raw else None
         self.count = 0
         self.stored = 0  # points described when the grid was last stored on disk
@@ -240,7 +243,7 @@ class _DenseGrid:
         """Which lattice points are described."""
         return self.slot >= 0
 
-    def _append(self, need: IntArray, desc: NDArray[np.float16], raw: NDArray[np.uint8] | None) -> None:
+    def _append(self, need: IntArray, desc: NDArray[np.float32], raw: NDArray[np.uint8] | None) -> None:
         end = self.count + len(need)
         if end > len(self.desc):
             size = min(len(self.lvl), max(end, 2 * len(self.desc), 1024))
@@ -263,16 +266,15 @@ class _DenseGrid:
                     raw_u8 = raw.astype(np.uint8)
                     if not np.array_equal(raw_u8, raw):  # an OpenCV whose histograms are not 8-bit
                         self.raw = raw_u8 = None  # nothing to store exactly
-                self._append(need, _root_from_raw(raw, len(level.planes)).astype(np.float16), raw_u8)
-            return self.desc[self.slot[idx]].astype(np.float32)
+                self._append(need, _half(_root_from_raw(raw, len(level.planes))), raw_u8)
+            return self.desc[self.slot[idx]]
 
     def load(self, idx: IntArray, raw: NDArray[np.uint8], n_planes: int) -> None:
         """Set distinct points ``idx`` of a fresh grid from stored raw histograms."""
         with self._lock:
             if self.count:
                 raise RuntimeError("a grid is loaded before anything is described in it")
-            self._append(idx, _root_from_raw(raw, n_planes).astype(np.float16),
-                         raw if self.raw is not None else None)
+            self._append(idx, _half(_root_from_raw(raw, n_planes)), raw if self.raw is not None else None)
             self.stored = self.count
 
     def described(self) -> tuple[IntArray, NDArray[np.uint8]] | None:
@@ -282,6 +284,11 @@ class _DenseGrid:
                 return None
             idx = np.flatnonzero(self.slot >= 0)
             return idx, self.raw[self.slot[idx]]
+
+
+def _half(d: NDArray[np.float32]) -> NDArray[np.float32]:
+    """Rounded to float16 precision, kept as float32."""
+    return d.astype(np.float16).astype(np.float32)
 
 
 def _grown_rows(a: NDArray[Any], used: int, size: int) -> NDArray[Any]:
@@ -361,8 +368,13 @@ class _ImageFeatures:
         self.fine_px = _PixelDescriptors(self.fine, max_pixels)
         self.coarse_px = _PixelDescriptors(self.coarse, max_pixels)
         self.grid: _DenseGrid | None = None
-        # made now, not when first needed: the caller's array may be a buffer it later overwrites
-        self.smoothed = smooth(image, cfg.change.change) if cfg.use_change_mask else None
+        # made now, not when first needed: the caller's array may be a buffer it later overwrites.
+        # Kept as planes (a channels-last view of them): the change residual is computed one
+        # channel at a time, several times faster on contiguous planes, with the same values
+        self.smoothed: NDArray[np.float32] | None = None
+        if cfg.use_change_mask:
+            f = smooth(image, cfg.change.change)
+            self.smoothed = np.ascontiguousarray(np.moveaxis(f, -1, 0)).transpose(1, 2, 0)
 
 
 class ClassicalMatcher(CachedFeatures):
