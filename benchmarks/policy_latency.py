@@ -9,6 +9,11 @@ process CPU time of every decision beside its wall time, which a busy machine in
 demos never seen before; run again: demos whose features earlier runs stored). Prints a table
 (the cold first decision, the median of the warm ones, the mean of all including the first)
 and writes JSON.
+
+    python benchmarks/policy_latency.py --summarize DIR
+
+tabulates the runs in DIR by their ``--tag`` (``<name>_<phase>_r<round>``: e.g. ``new_cold_r1``),
+runs of one name and phase pooled over rounds, and writes ``DIR/summary.json``.
 """
 
 from __future__ import annotations
@@ -43,6 +48,40 @@ def _code_version() -> str:
         return "unknown"
 
 
+def summarize(folder: Path) -> None:
+    """Pool tagged runs (``<name>_<phase>_r<round>``) over rounds: a table and summary.json."""
+    groups: dict[str, list[dict]] = {}
+    for path in sorted(folder.glob("policy_latency_*_r*.json")):
+        run = json.loads(path.read_text())
+        tag = path.stem.split("_", 3)[-1]  # policy_latency_<backend>_<tag>
+        groups.setdefault(tag.rsplit("_r", 1)[0], []).append(run)
+    rows = {}
+    print("| code, feature cache | runs | first decision s (CPU s) | warm median s (CPU s) | "
+          "mean of 10 s (CPU s) | load average |\n|---|---|---|---|---|---|")
+    for name, runs in groups.items():
+        first = [r["per_scene"][0] for r in runs]
+        warm = [s for r in runs for s in r["per_scene"][1:]]
+        every = [s for r in runs for s in r["per_scene"]]
+        row = {"runs": len(runs), "code": sorted({r.get("code", "?") for r in runs}),
+               "first_s": [f["total"] for f in first], "first_cpu_s": [f["cpu_s"] for f in first],
+               "warm_median_s": float(np.median([s["total"] for s in warm])),
+               "warm_median_cpu_s": float(np.median([s["cpu_s"] for s in warm])),
+               "mean_all_s": float(np.mean([s["total"] for s in every])),
+               "mean_all_cpu_s": float(np.mean([s["cpu_s"] for s in every])),
+               "mean_all_s_per_run": [r["mean_all_s"] for r in runs],
+               "sources": [[s["source"] for s in r["per_scene"]] for r in runs],
+               "load_average_1min": [x for r in runs for x in (r["load_average_start"][0],
+                                                               r["load_average_end"][0])]}
+        rows[name] = row
+        la = row["load_average_1min"]
+        print(f"| {name} ({', '.join(row['code'])}) | {len(runs)} | {np.mean(row['first_s']):.2f} "
+              f"({np.mean(row['first_cpu_s']):.2f}) | {row['warm_median_s']:.3f} "
+              f"({row['warm_median_cpu_s']:.3f}) | "
+              f"{row['mean_all_s']:.3f} ({row['mean_all_cpu_s']:.3f}) | {min(la):.1f}-{max(la):.1f} |")
+    (folder / "summary.json").write_text(json.dumps(rows, indent=2))
+    print(f"wrote {folder / 'summary.json'}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--demos", type=Path, default=Path("runs/bench/demos"))
@@ -53,7 +92,12 @@ def main() -> None:
                     help="attach an on-disk feature cache in this folder (as tether eval does)")
     ap.add_argument("--tag", default="", help="suffix of the JSON file name")
     ap.add_argument("--out", type=Path, default=Path("runs/bench"))
+    ap.add_argument("--summarize", type=Path, default=None, metavar="DIR",
+                    help="only tabulate the tagged runs in DIR")
     args = ap.parse_args()
+    if args.summarize is not None:
+        summarize(args.summarize)
+        return
     load_start = os.getloadavg()
     t0 = time.perf_counter()
     demos = load_summaries(args.demos, args.task, limit=10)
