@@ -366,7 +366,8 @@ class _ImageFeatures:
         self.fine = _Level(planes, 1.0, patch)
         self.coarse = _Level(planes, cfg.coarse_scale, patch)
         self.fine_px = _PixelDescriptors(self.fine, max_pixels)
-        self.coarse_px = _PixelDescriptors(self.coarse, max_pixels)
+        # coarse descriptors outside the grid: only queries and back-match starts, a few per match
+        self.coarse_px = _PixelDescriptors(self.coarse, max(1, max_pixels // 8))
         self.grid: _DenseGrid | None = None
         # made now, not when first needed: the caller's array may be a buffer it later overwrites.
         # Kept as planes (a channels-last view of them): the change residual is computed one
@@ -398,7 +399,7 @@ class ClassicalMatcher(CachedFeatures):
         self._images: OrderedDict[bytes, _ImageFeatures] = OrderedDict()
         self._lock = threading.Lock()  # the two camera threads share the LRU
         self.cache_size = 24  # images kept: 10 demos x 2 views and the two scene views
-        self.max_pixels = 16384  # described pixels kept per image and level (6 MB of LAB histograms)
+        self.max_pixels = 16384  # described full-resolution pixels kept per image (6 MB of LAB histograms)
 
     @staticmethod
     def image_key(image: NDArray[np.uint8]) -> bytes:
