@@ -58,13 +58,15 @@ def demo_sets(root: Path, task: str) -> list[Path]:
 
 
 def train_row(data: list[Path], ckpt: Path, task: str, encoder: str, episodes: int | None,
-              steps: int, stop_at: int | None) -> dict[str, Any]:
+              steps: int, stop_at: int | None, threads: int | None = None) -> dict[str, Any]:
     """Train (or resume) one row's policy; CPU seconds of caching are summed over calls."""
     from tether.learn.train import train
 
     pcfg = PolicyConfig(task, replace(DataConfig(), max_episodes=episodes), EncoderConfig(name=encoder))
-    res = train(data, ckpt, pcfg, replace(TrainConfig(), steps=steps, checkpoint_every=100),
-                until_step=stop_at)
+    tcfg = replace(TrainConfig(), steps=steps, checkpoint_every=100)
+    if threads is not None:  # not part of what a run computes (resumable with another value)
+        tcfg = replace(tcfg, threads=threads)
+    res = train(data, ckpt, pcfg, tcfg, until_step=stop_at)
     acc = ckpt / "cache_cpu.json"
     spent = json.loads(acc.read_text())["cache_cpu_s"] if acc.is_file() else 0.0
     spent += res.cache_cpu_s
@@ -197,6 +199,8 @@ def main() -> None:
                     help="steps for the other encoders on --compare-task (default --steps); set it to "
                          "give them the CPU time the first encoder's row took")
     ap.add_argument("--rows", default="tether,dp-demos10,dp-demosN,dp-demosN-compare,dp-play")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="torch threads per training (default TrainConfig's); 1 when rows run side by side")
     ap.add_argument("--collect", action="store_true",
                     help="train and evaluate nothing: report the rows whose evaluation is in --work, and "
                          "how far the others got")
@@ -247,7 +251,7 @@ def main() -> None:
                       flush=True)
                 continue
             print(f"[{task}] {name}: train {enc} on {n or have} episodes of {data}", flush=True)
-            tr = train_row(data, ckpt, task, enc, n, steps, stop_at)
+            tr = train_row(data, ckpt, task, enc, n, steps, stop_at, args.threads)
             print(f"[{task}] {name}: evaluate {args.trials} trials", flush=True)
             ev = eval_row(ckpt, task, args.trials, args.seed, log)
             if enc not in per_frame:
