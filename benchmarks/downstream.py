@@ -14,7 +14,10 @@ trial that reproduces a training scene):
 - ``dp-demosN``: DP on the first N scripted demos, N = the play run's successes of that task
   (``--play``), or ``--equal`` when no play run is given;
 - ``dp-play``: DP on the play run's successes of the task (only with ``--play``), and, when the
-  play run left per-checkpoint evaluations in ``<play>/../learn/curve.json``, that curve.
+  play run retrained as it went (``tether play --train-every``), that curve;
+- ``dp-play-curve`` (not by default): rows ``dp-play@K``, DP on the successes committed in the first
+  K play attempts (``--curve-at``), what ``--train-every`` would have trained then; with
+  ``dp-play`` they give the curve of success against play attempts at this benchmark's budget.
 
 On ``--compare-task`` the ``dp-demosN`` row is also trained with every other encoder of
 ``--encoders`` (row ``dp-demosN-compare``, ``--compare-steps`` steps), to measure success per
@@ -50,6 +53,13 @@ EQUAL_DEFAULT = {"pineapple-table-bowl": 79, "bowl-table-shelf": 84}
 def successes_in(roots: list[Path], task: str) -> int:
     return sum(m["task"] == task and bool(m["success"])
                for root in roots for m in EpisodeDataset.open(root).episodes_meta())
+
+
+def successes_by(root: Path, task: str, attempts: int) -> int:
+    """Successes of ``task`` among a play dataset's first ``attempts`` committed episodes: what
+    ``tether play --train-every`` would have trained on after that many attempts."""
+    metas = sorted(EpisodeDataset.open(root).episodes_meta(), key=lambda m: int(m["index"]))[:attempts]
+    return sum(m["task"] == task and bool(m["success"]) for m in metas)
 
 
 def demo_sets(root: Path, task: str) -> list[Path]:
@@ -198,7 +208,11 @@ def main() -> None:
     ap.add_argument("--compare-steps", type=int, default=None,
                     help="steps for the other encoders on --compare-task (default --steps); set it to "
                          "give them the CPU time the first encoder's row took")
-    ap.add_argument("--rows", default="tether,dp-demos10,dp-demosN,dp-demosN-compare,dp-play")
+    ap.add_argument("--rows", default="tether,dp-demos10,dp-demosN,dp-demosN-compare,dp-play",
+                    help="also dp-play-curve: DP on the successes of the first K play attempts "
+                         "(K in --curve-at)")
+    ap.add_argument("--curve-at", type=lambda s: [int(k) for k in s.split(",")], default=[100, 250],
+                    help="play attempts at which the dp-play-curve rows cut the play data")
     ap.add_argument("--threads", type=int, default=None,
                     help="torch threads per training (default TrainConfig's); 1 when rows run side by side")
     ap.add_argument("--collect", action="store_true",
@@ -225,6 +239,9 @@ def main() -> None:
                       args.compare_stop_at) for enc in encoders[1:]]
         if "dp-play" in wanted and args.play is not None:
             plan.append(("dp-play", encoders[0], [args.play], None, args.steps, args.stop_at))
+        if "dp-play-curve" in wanted and args.play is not None:
+            plan += [(f"dp-play@{k}", encoders[0], [args.play], successes_by(args.play, task, k), args.steps,
+                      args.stop_at) for k in args.curve_at]
         tether_log = args.work / "logs" / f"{task}-tether.json"
         if "tether" in wanted and args.collect and not tether_log.is_file():
             pending.append({"task": task, "row": "tether (10 demos)"})
@@ -269,8 +286,20 @@ def main() -> None:
                          "success_per_cpu_hour": ev["success_rate"] / cpu_h,
                          "mean_step_ms": ev["mean_step_ms"], "mean_step_cpu_ms": ev.get("mean_step_cpu_ms"),
                          "latency": inference_latency(ckpt)})
-    curve_file = args.play.parent / "learn" / "curve.json" if args.play else None
-    curve = json.loads(curve_file.read_text()) if curve_file and curve_file.is_file() else None
+    # the retrainings of ``tether play --train-every`` (if the run had them), and the same points
+    # retrained after the run (rows dp-play@K) with this benchmark's budget
+    from tether.learn.schedule import curve as play_curve
+
+    curve = play_curve(args.play.parent) if args.play else []
+    attempts_total = len(EpisodeDataset.open(args.play).episodes_meta()) if args.play else 0
+    for r in rows:
+        name = r["row"]
+        if name == "dp-play" or name.startswith("dp-play@"):
+            k = int(name.split("@")[1]) if "@" in name else attempts_total
+            curve.append({"task": r["task"], "attempts": k, "train_episodes": r["episodes"],
+                          "successes": r["successes"], "trials": r["trials"],
+                          "success_rate": r["success_rate"], "checkpoint": r["checkpoint"],
+                          "source": "retrained after play on the successes committed by then"})
     out = {"cache_cpu_s_per_frame": per_frame,
            "schedule_steps": args.steps, "stop_at": args.stop_at, "trials": args.trials, "seed": args.seed,
            "tasks": tasks, "rows": rows, "not_evaluated": pending,
