@@ -1,7 +1,7 @@
 """Inference latency of a Diffusion Policy checkpoint per 8-action chunk, by inference setting.
 
     python benchmarks/dp_latency.py \
-        [--ckpt benchmarks/results/downstream/pineapple-table-bowl/dp-demos79] [--scenes 4] \
+        [--ckpt benchmarks/results/downstream/first_pass/dp-demos79-checkpoint] [--scenes 4] \
         [--chunks 15] [--rounds 3] [--out benchmarks/results/downstream/latency.json]
 
 (``benchmarks/policy_latency.py`` is the Tether policy's decision latency, not this.)
@@ -46,7 +46,7 @@ from tether.rotations import angle_between
 from tether.sim.evaluation import trial_rng
 from tether.world import Observation
 
-CKPT = Path("benchmarks/results/downstream/pineapple-table-bowl/dp-demos79")
+CKPT = Path("benchmarks/results/downstream/first_pass/dp-demos79-checkpoint")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,152 @@
+"""Why does a Diffusion Policy checkpoint fail? Three checks that separate training from execution.
+
+    python benchmarks/dp_diagnose.py --ckpt runs/downstream/work/pineapple-table-bowl/dp-play-... \
+        [--episodes 20] [--windows 256] [--rollout-seed 0] [--out benchmarks/results/downstream/diagnose.json]
+
+1. **Denoising by diffusion step** on the checkpoint's own training windows: the noise-prediction
+   error and the implied clean-chunk error (positions, normalised units) at fixed steps, with the
+   true observation condition, a shuffled one and a zero one. A policy that reads its observations
+   has a much lower error with the true condition at high noise levels, where the noisy chunk
+   itself carries little.
+2. **Open-loop samples** (DDIM, as at inference) on training windows: mean / 90th percentile
+   position error of the executed part of each chunk against the recorded actions, in mm, and
+   how far consecutive executed actions jump.
+3. **One closed-loop rollout** in the simulated world (a trial scene, ``trial_rng(seed, 0)``): per
+   chunk, the commanded positions and the measured TCP, so a policy that does not track (or a world
+   that lets the arm be thrown) shows.
+
+Prints a table per check and writes them all to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from tether.learn import checkpoint as ck
+from tether.learn.config import InferenceConfig
+from tether.learn.predictor import ChunkPolicy
+from tether.learn.windows import TrainingData
+
+STEPS = (1, 10, 30, 50, 70, 90)
+
+
+def denoising(policy: ChunkPolicy, batch: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+    m = policy.model
+    items = torch.from_numpy(batch["items"].astype(np.float32))
+    proprio, action = torch.from_numpy(batch["proprio"]), torch.from_numpy(batch["action"])
+    sched = m.noise_scheduler
+    rows = []
+    with torch.no_grad():
+        cond = m.condition(items, proprio)
+        order = torch.randperm(len(cond), generator=torch.Generator().manual_seed(0))
+        conds = {"true": cond, "shuffled": cond[order], "zero": torch.zeros_like(cond)}
+        for t in STEPS:
+            steps = torch.full((len(action),), t)
+            noise = torch.randn(action.shape, generator=torch.Generator().manual_seed(t))
+            noisy = sched.add_noise(action, noise, steps)
+            a = sched.alphas_cumprod[t]
+            row: dict[str, Any] = {"step": t}
+            for name, c in conds.items():
+                pred = m.unet(noisy, steps, c)
+                x0 = (noisy - (1 - a).sqrt() * pred) / a.sqrt()
+                row[f"eps_mse_{name}"] = float(((pred - noise) ** 2).mean())
+                row[f"x0_pos_err_{name}"] = float((x0 - action)[..., :3].abs().mean())
+            rows.append(row)
+    return rows
+
+
+def open_loop(policy: ChunkPolicy, batch: dict[str, np.ndarray]) -> dict[str, float]:
+    m, first, n = policy.model, policy.obs_steps - 1, policy.action_steps
+    with torch.no_grad():
+        items = torch.from_numpy(batch["items"].astype(np.float32))
+        cond = m.condition(items, torch.from_numpy(batch["proprio"]))
+        pred = m.sample(cond, torch.Generator().manual_seed(0)).numpy()
+    un = policy.stats.action.unnormalize
+    p = np.stack([un(x) for x in pred])[:, first : first + n, :3]
+    t = np.stack([un(x) for x in batch["action"]])[:, first : first + n, :3]
+    err = np.linalg.norm(p - t, axis=-1) * 1000
+    jump_p = np.linalg.norm(np.diff(p, axis=1), axis=-1) * 1000
+    jump_t = np.linalg.norm(np.diff(t, axis=1), axis=-1) * 1000
+    return {"pos_err_mm_mean": float(err.mean()), "pos_err_mm_p90": float(np.percentile(err, 90)),
+            "step_mm_predicted_p90": float(np.percentile(jump_p, 90)),
+            "step_mm_recorded_p90": float(np.percentile(jump_t, 90))}
+
+
+def closed_loop(policy: ChunkPolicy, task: str, seed: int, chunks: int) -> list[dict[str, Any]]:
+    from tether.sim.evaluation import trial_rng
+    from tether.sim.world import SimWorld
+
+    world = SimWorld()
+    rows = []
+    try:
+        world.truth.reset_scene(trial_rng(seed, 0), task)
+        history = [world.observe(policy.cameras)]
+        policy.reset()
+        for k in range(chunks):
+            chunk = policy.act(history)
+            history = []
+            for piece in (chunk[:-1], chunk[-1:]):
+                out = world.execute(piece)
+                history.append(world.observe(policy.cameras))
+                if out.aborted:
+                    break
+            tcp = history[-1].robot.tcp_position
+            rows.append({"chunk": k, "commanded_first": chunk[0, :3].round(3).tolist(),
+                         "commanded_last": chunk[-1, :3].round(3).tolist(),
+                         "measured_tcp": np.asarray(tcp).round(3).tolist(),
+                         "tracking_mm": float(np.linalg.norm(np.asarray(tcp) - chunk[-1, :3]) * 1000),
+                         "gripper": chunk[:, 7].round().astype(int).tolist(), "aborted": out.aborted})
+            if out.aborted:
+                break
+    finally:
+        world.close()
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--ckpt", type=Path, required=True)
+    ap.add_argument("--episodes", type=int, default=20, help="training episodes the windows come from")
+    ap.add_argument("--windows", type=int, default=256)
+    ap.add_argument("--rollout-seed", type=int, default=0)
+    ap.add_argument("--chunks", type=int, default=12)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args()
+    policy = ChunkPolicy(args.ckpt, InferenceConfig(freeze=False))
+    policy.model.eval()
+    refs = ck.load_episodes(args.ckpt)[: args.episodes]
+    data = TrainingData(refs, policy.config.data, policy.model.encoder, policy.stats)
+    batch = data.sample(args.windows, np.random.default_rng(1))
+    den = denoising(policy, batch)
+    print("| diffusion step | eps MSE (true / shuffled / zero cond) "
+          "| clean-chunk position error, normalised |")
+    print("|---|---|---|")
+    for r in den:
+        eps = " / ".join(f"{r[f'eps_mse_{c}']:.4f}" for c in ("true", "shuffled", "zero"))
+        x0 = " / ".join(f"{r[f'x0_pos_err_{c}']:.3f}" for c in ("true", "shuffled", "zero"))
+        print(f"| {r['step']} | {eps} | {x0} |")
+    ol = open_loop(policy, batch)
+    print(f"\nopen loop on training windows: position error {ol['pos_err_mm_mean']:.1f} mm mean, "
+          f"{ol['pos_err_mm_p90']:.1f} p90; step between executed actions p90 "
+          f"{ol['step_mm_predicted_p90']:.1f} mm (recorded {ol['step_mm_recorded_p90']:.1f})")
+    cl = closed_loop(policy, policy.task, args.rollout_seed, args.chunks)
+    print("\n| chunk | commanded first -> last | measured TCP | tracking mm | gripper |")
+    print("|---|---|---|---|---|")
+    for r in cl:
+        print(f"| {r['chunk']} | {r['commanded_first']} -> {r['commanded_last']} | {r['measured_tcp']} | "
+              f"{r['tracking_mm']:.0f} | {''.join(map(str, r['gripper']))} |")
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        report = {"checkpoint": str(args.ckpt), "task": policy.task, "episodes": len(refs),
+                  "windows": args.windows, "denoising": den, "open_loop": ol, "closed_loop": cl}
+        args.out.write_text(json.dumps(report, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
