@@ -46,3 +46,26 @@ def test_frozen_encoder_stores_maps_and_trains_only_its_head():
 def test_resize_keeps_matching_sizes():
     f = np.zeros((2, 48, 64, 3), np.uint8)
     assert resize_frames(f, (48, 64)) is not None and resize_frames(f, (24, 32)).shape == (2, 24, 32, 3)
+
+
+def test_flatten_head_reads_every_position_and_shares_the_cache():
+    cfg = EncoderConfig(name="efficientnet-lite0", head="flatten", flat_channels=2, features=12)
+    enc = make_encoder(cfg, (48, 64))
+    assert enc.cache_key == make_encoder(EncoderConfig(name="efficientnet-lite0"), (48, 64)).cache_key
+    maps = torch.randn(3, 40, 6, 8)
+    out = enc.head(maps)
+    assert out.shape == (3, 12)
+    # a change at one position only moves the output (position is in the weights, not pooled away)
+    moved = maps.clone()
+    moved[:, :, 5, 7] += 3.0
+    assert not torch.allclose(enc.head(moved), out)
+    assert sum(p.numel() for p in enc.head.parameters()) == 80 + 40 * 2 + 2 + 2 * 6 * 8 * 12 + 12
+
+
+def test_unknown_head_is_a_clear_error():
+    import pytest
+
+    from tether.learn.errors import LearnError
+
+    with pytest.raises(LearnError, match=r"encoder\.head"):
+        EncoderConfig(head="pool")

@@ -21,12 +21,14 @@ from rich.console import Console
 from tether.errors import TetherError
 from tether.learn.config import (
     ENCODERS,
+    HEADS,
     DataConfig,
     EncoderConfig,
     InferenceConfig,
     PolicyConfig,
     TrainConfig,
 )
+from tether.learn.errors import LearnError
 
 # torch's OpenMP threads spin while waiting by default; on cores shared with other work that costs
 # up to 20x (measured: 6 s instead of 0.2 s per U-Net step with the machine's load at 9)
@@ -61,6 +63,10 @@ def train_cmd(
     steps: Annotated[int, typer.Option("--steps", help="Optimiser steps.")] = _T.steps,
     encoder: Annotated[str, typer.Option("--encoder",
                                          help=f"One of {', '.join(ENCODERS)}.")] = EncoderConfig().name,
+    head: Annotated[str, typer.Option("--head", help=f"What a frozen encoder's maps go through: "
+                                      f"{', '.join(HEADS)}.")] = EncoderConfig().head,
+    image_size: Annotated[str, typer.Option("--image-size", help="HxW frames are resized to.")]
+        = "x".join(map(str, _D.image_size)),
     batch_size: Annotated[int, typer.Option("--batch-size")] = _T.batch_size,
     seed: Annotated[int, typer.Option("--seed")] = _T.seed,
     max_episodes: Annotated[int | None, typer.Option("--max-episodes",
@@ -80,9 +86,14 @@ def train_cmd(
     try:
         from tether.learn.train import train
 
+        try:
+            h, w = (int(v) for v in image_size.lower().split("x"))
+        except ValueError as exc:
+            raise LearnError(f"--image-size must be HxW, e.g. 96x128, got {image_size!r}") from exc
         pcfg = PolicyConfig(task, replace(_D, cameras=tuple(c for c in cameras.split(",") if c),
-                                          max_episodes=max_episodes, success_only=not include_failures),
-                            EncoderConfig(name=encoder))
+                                          max_episodes=max_episodes, success_only=not include_failures,
+                                          image_size=(h, w)),
+                            EncoderConfig(name=encoder, head=head))
         tcfg = replace(_T, steps=steps, batch_size=batch_size, seed=seed, threads=threads,
                        checkpoint_every=checkpoint_every, device=device)
         res = train(data, out, pcfg, tcfg, console=console, until_step=until_step)

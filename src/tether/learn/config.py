@@ -17,6 +17,7 @@ from typing import Any, TypeVar
 from tether.learn.errors import LearnError
 
 ENCODERS = ("efficientnet-lite0", "cnn")
+HEADS = ("keypoints", "flatten")  # of a frozen encoder's feature maps
 DEFAULT_ENCODER = "efficientnet-lite0"  # 5x cheaper per step than the CNN (benchmarks/results/downstream)
 
 
@@ -62,6 +63,11 @@ class EncoderConfig:
     # efficientnet-lite0: frozen trunk up to (and including) this block; block 4 ends stage 3
     # (40 channels at stride 8: a 12 x 16 map of a 96 x 128 frame, fine enough for keypoints)
     block: int = 4
+    # what the trainable head makes of a frozen map: "keypoints" (spatial-softmax keypoints and the
+    # mean feature) or "flatten" (a 1x1 convolution to ``flat_channels``, then a linear layer over
+    # every position: where things are stays in the weights, not in a softmax)
+    head: str = "keypoints"
+    flat_channels: int = 8
 
     def __post_init__(self) -> None:
         if self.name not in ENCODERS:
@@ -70,6 +76,10 @@ class EncoderConfig:
             raise LearnError(f"encoder.crop must lie in [0.5, 1], got {self.crop}")
         if not 0 <= self.block <= 15:
             raise LearnError(f"encoder.block must lie in 0..15, got {self.block}")
+        if self.head not in HEADS:
+            raise LearnError(f"unknown encoder.head {self.head!r}; choose one of {', '.join(HEADS)}")
+        if self.flat_channels < 1:
+            raise LearnError(f"encoder.flat_channels must be >= 1, got {self.flat_channels}")
 
 
 @dataclass(frozen=True)

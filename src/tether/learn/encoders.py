@@ -102,6 +102,22 @@ class EmbeddingHead(nn.Module):
         return self.out(torch.cat([self.keypoints(x), x.mean(dim=(2, 3))], dim=-1))
 
 
+class FlatHead(nn.Module):
+    """Frozen feature maps (B, C, h, w) -> (B, features): a 1x1 convolution to a few channels, then
+    one linear layer over all positions. A linear read-out of the flattened frozen map locates a
+    small object better than the keypoints head learns to (benchmarks/results/downstream/README.md)."""
+
+    def __init__(self, cfg: EncoderConfig, channels: int, size: tuple[int, int]) -> None:
+        super().__init__()
+        self.norm = nn.GroupNorm(1, channels)
+        self.reduce = nn.Conv2d(channels, cfg.flat_channels, 1)
+        self.out = nn.Sequential(nn.Flatten(), nn.Linear(cfg.flat_channels * size[0] * size[1], cfg.features),
+                                 nn.ReLU())
+
+    def forward(self, maps: Tensor) -> Tensor:
+        return self.out(self.reduce(self.norm(maps.float())))
+
+
 class Encoder:
     """What one encoder needs stored per frame, its cache key, and its trainable head."""
 
@@ -184,7 +200,8 @@ def _make_efficientnet(cfg: EncoderConfig, image_size: tuple[int, int]) -> Encod
     c, fh, fw = probe.shape[1:]
     h, w = image_size
     key = f"efficientnet-lite0-b{cfg.block}-{h}x{w}-{weights_sha256()[:10]}"
-    return Encoder("efficientnet-lite0", EmbeddingHead(cfg, c), key, (c, fh, fw), np.dtype(np.float16), trunk)
+    head = EmbeddingHead(cfg, c) if cfg.head == "keypoints" else FlatHead(cfg, c, (fh, fw))
+    return Encoder("efficientnet-lite0", head, key, (c, fh, fw), np.dtype(np.float16), trunk)
 
 
 ENCODER_FACTORIES: dict[str, Callable[[EncoderConfig, tuple[int, int]], Encoder]] = {
