@@ -15,6 +15,10 @@
    chunk, the commanded positions and the measured TCP, so a policy that does not track (or a world
    that lets the arm be thrown) shows.
 
+4. **Does the observation encoding know where the object is?** A ridge probe (leave-one-out over
+   the training episodes) from each episode's first observation to the moved object's starting
+   (x, y), on the trained head's features and on the raw frozen maps, beside predicting the mean.
+
 Prints a table per check and writes them all to ``--out``.
 """
 
@@ -109,6 +113,40 @@ def closed_loop(policy: ChunkPolicy, task: str, seed: int, chunks: int) -> list[
     return rows
 
 
+def _ridge_loo(x: np.ndarray, y: np.ndarray, lam: float) -> float:
+    """Mean leave-one-out error (m) of ridge regression, solved in the dual (few samples, many features)."""
+    errs = []
+    for i in range(len(x)):
+        keep = np.arange(len(x)) != i
+        mu, sd = x[keep].mean(0), x[keep].std(0) + 1e-3
+        a, ym = (x[keep] - mu) / sd, y[keep].mean(0)
+        alpha = np.linalg.solve(a @ a.T + lam * np.eye(len(a)), y[keep] - ym)
+        errs.append(float(np.linalg.norm(((x[i] - mu) / sd) @ a.T @ alpha + ym - y[i])))
+    return float(np.mean(errs))
+
+
+def probe(policy: ChunkPolicy, data: TrainingData, obj: str) -> dict[str, float]:
+    from tether.data import EpisodeDataset
+
+    metas: dict[tuple[str, int], dict[str, Any]] = {}
+    for root in {r.dataset for r in data.refs}:
+        metas.update({(root, int(m["index"])): m for m in EpisodeDataset.open(root).episodes_meta()})
+    head, raw, target = [], [], []
+    with torch.no_grad():
+        for e, ref in enumerate(data.refs):
+            first = [np.asarray(cam[0:1], np.float32) for cam in data.items[e]]
+            feats = [policy.model.obs_head(torch.from_numpy(f)).numpy()[0] for f in first]
+            head.append(np.concatenate(feats))
+            raw.append(np.concatenate([f.ravel() for f in first]))
+            target.append(metas[(ref.dataset, ref.index)]["metadata"]["initial_objects"][obj]["position"][:2])
+    y = np.asarray(target)
+    out = {"object": obj, "episodes": len(y),
+           "mean_predictor_mm": float(np.linalg.norm(y - y.mean(0), axis=1).mean() * 1000)}
+    for name, x in (("head", np.asarray(head)), ("raw_maps", np.asarray(raw))):
+        out[f"{name}_mm"] = min(_ridge_loo(x, y, lam) for lam in (1.0, 10.0, 100.0, 1000.0)) * 1000
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ckpt", type=Path, required=True)
@@ -117,6 +155,9 @@ def main() -> None:
     ap.add_argument("--rollout-seed", type=int, default=0)
     ap.add_argument("--chunks", type=int, default=12)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--probe-object", default=None,
+                    help="object whose start the probe predicts (default: the task name's first word)")
+    ap.add_argument("--probe-episodes", type=int, default=80)
     args = ap.parse_args()
     policy = ChunkPolicy(args.ckpt, InferenceConfig(freeze=False))
     policy.model.eval()
@@ -135,6 +176,12 @@ def main() -> None:
     print(f"\nopen loop on training windows: position error {ol['pos_err_mm_mean']:.1f} mm mean, "
           f"{ol['pos_err_mm_p90']:.1f} p90; step between executed actions p90 "
           f"{ol['step_mm_predicted_p90']:.1f} mm (recorded {ol['step_mm_recorded_p90']:.1f})")
+    pdata = TrainingData(ck.load_episodes(args.ckpt)[: args.probe_episodes], policy.config.data,
+                         policy.model.encoder, policy.stats)
+    pr = probe(policy, pdata, args.probe_object or policy.task.split("-")[0])
+    print(f"\nprobe of the {pr['object']}'s start (x, y), leave-one-out over {pr['episodes']} episodes: "
+          f"trained head {pr['head_mm']:.1f} mm, raw frozen maps {pr['raw_maps_mm']:.1f} mm, "
+          f"the mean {pr['mean_predictor_mm']:.1f} mm")
     cl = closed_loop(policy, policy.task, args.rollout_seed, args.chunks)
     print("\n| chunk | commanded first -> last | measured TCP | tracking mm | gripper |")
     print("|---|---|---|---|---|")
@@ -144,7 +191,8 @@ def main() -> None:
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         report = {"checkpoint": str(args.ckpt), "task": policy.task, "episodes": len(refs),
-                  "windows": args.windows, "denoising": den, "open_loop": ol, "closed_loop": cl}
+                  "windows": args.windows, "denoising": den, "open_loop": ol, "probe": pr,
+                  "closed_loop": cl}
         args.out.write_text(json.dumps(report, indent=2) + "\n")
 
 
