@@ -104,8 +104,9 @@ class EmbeddingHead(nn.Module):
 
 class FlatHead(nn.Module):
     """Frozen feature maps (B, C, h, w) -> (B, features): a 1x1 convolution to a few channels, then
-    one linear layer over all positions. A linear read-out of the flattened frozen map locates a
-    small object better than the keypoints head learns to (benchmarks/results/downstream/README.md)."""
+    one linear layer over all positions. Trained in a policy, it locates the pineapple's start to
+    13 mm against the keypoints head's 45 mm (a leave-one-out probe; the policy's success was the
+    same, 0/20: benchmarks/results/downstream/README.md)."""
 
     def __init__(self, cfg: EncoderConfig, channels: int, size: tuple[int, int]) -> None:
         super().__init__()

@@ -5,7 +5,7 @@ on a (1, 16, 10) chunk is a hundred-odd small kernels, and eager PyTorch spends 
 dispatch as in the kernels. :func:`torch.jit.trace` records the kernels once, and
 :func:`torch.jit.freeze` inlines the weights and folds batch norm into the preceding convolution,
 which takes a U-Net evaluation from 2.1 to 1.2 CPU-ms with the same output bit for bit
-(``benchmarks/results/downstream/README.md``). ``torch.compile`` was measured too: 83 s of
+(``benchmarks/results/downstream/first_pass/README.md``). ``torch.compile`` was measured too: 83 s of
 compilation on these 2 cores and 4.6 CPU-ms per evaluation afterwards, so it is not used. TorchScript is
 deprecated in torch 2.13 (it warns; the warning is silenced here): if a later torch cannot trace,
 the module itself runs, with one warning, and ``InferenceConfig(freeze=False)`` is the eager path.

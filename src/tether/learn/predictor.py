@@ -10,7 +10,7 @@ observations of a chunk are new: it looks after all but the last action and afte
 nothing carries over from the previous chunk, except in the first chunk, whose one frame is used
 twice) and ``inference_steps`` U-Net evaluations. :class:`~tether.learn.config.InferenceConfig`
 runs both as frozen graphs by default (:mod:`tether.learn.frozen`) on one thread; numbers in
-``benchmarks/results/downstream/README.md``.
+``benchmarks/results/downstream/first_pass/README.md``.
 """
 
 from __future__ import annotations
