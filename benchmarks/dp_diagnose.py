@@ -83,33 +83,33 @@ def open_loop(policy: ChunkPolicy, batch: dict[str, np.ndarray]) -> dict[str, fl
 
 
 def closed_loop(policy: ChunkPolicy, task: str, seed: int, chunks: int) -> list[dict[str, Any]]:
+    """The evaluation's own rollout (:func:`tether.learn.rollout.rollout`), recorded: each chunk runs
+    as two pieces (all but its last action, then the last), and each piece's episode holds the
+    commanded actions and the measured robot state."""
+    from tether.episode import STATE_NAMES
+    from tether.learn.rollout import rollout
     from tether.sim.evaluation import trial_rng
     from tether.sim.world import SimWorld
+    from tether.world import Recording
 
+    tcp = slice(STATE_NAMES.index("tcp_x"), STATE_NAMES.index("tcp_z") + 1)
     world = SimWorld()
-    rows = []
     try:
         world.truth.reset_scene(trial_rng(seed, 0), task)
-        history = [world.observe(policy.cameras)]
-        policy.reset()
-        for k in range(chunks):
-            chunk = policy.act(history)
-            history = []
-            for piece in (chunk[:-1], chunk[-1:]):
-                out = world.execute(piece)
-                history.append(world.observe(policy.cameras))
-                if out.aborted:
-                    break
-            tcp = history[-1].robot.tcp_position
-            rows.append({"chunk": k, "commanded_first": chunk[0, :3].round(3).tolist(),
-                         "commanded_last": chunk[-1, :3].round(3).tolist(),
-                         "measured_tcp": np.asarray(tcp).round(3).tolist(),
-                         "tracking_mm": float(np.linalg.norm(np.asarray(tcp) - chunk[-1, :3]) * 1000),
-                         "gripper": chunk[:, 7].round().astype(int).tolist(), "aborted": out.aborted})
-            if out.aborted:
-                break
+        res = rollout(world, policy, max_steps=chunks * policy.action_steps, record=Recording(task, task))
     finally:
         world.close()
+    rows = []
+    for k in range(len(res.episodes) // 2):
+        head, last = res.episodes[2 * k], res.episodes[2 * k + 1]
+        # each piece's episode ends with its hold row: the chunk's actions are the rows before it
+        commanded = np.concatenate([head.actions[:-1], last.actions[:-1]])
+        measured = last.state[-1, tcp]
+        rows.append({"chunk": k, "commanded_first": commanded[0, :3].round(3).tolist(),
+                     "commanded_last": commanded[-1, :3].round(3).tolist(),
+                     "measured_tcp": measured.round(3).tolist(),
+                     "tracking_mm": float(np.linalg.norm(measured - commanded[-1, :3]) * 1000),
+                     "gripper": commanded[:, 7].round().astype(int).tolist()})
     return rows
 
 
