@@ -50,16 +50,15 @@ EQUAL_DEFAULT = {"pineapple-table-bowl": 79, "bowl-table-shelf": 84}
 
 
 
-def successes_in(roots: list[Path], task: str) -> int:
-    return sum(m["task"] == task and bool(m["success"])
-               for root in roots for m in EpisodeDataset.open(root).episodes_meta())
-
-
-def successes_by(root: Path, task: str, attempts: int) -> int:
-    """Successes of ``task`` among a play dataset's first ``attempts`` committed episodes: what
-    ``tether play --train-every`` would have trained on after that many attempts."""
-    metas = sorted(EpisodeDataset.open(root).episodes_meta(), key=lambda m: int(m["index"]))[:attempts]
-    return sum(m["task"] == task and bool(m["success"]) for m in metas)
+def successes_in(roots: list[Path], task: str, first: int | None = None) -> int:
+    """Successful episodes of ``task``; with ``first``, only among each dataset's first ``first``
+    committed episodes (for a play run: what ``tether play --train-every`` would have trained on
+    after that many attempts)."""
+    n = 0
+    for root in roots:
+        metas = sorted(EpisodeDataset.open(root).episodes_meta(), key=lambda m: int(m["index"]))
+        n += sum(m["task"] == task and bool(m["success"]) for m in metas[:first])
+    return n
 
 
 def demo_sets(root: Path, task: str) -> list[Path]:
@@ -240,8 +239,8 @@ def main() -> None:
         if "dp-play" in wanted and args.play is not None:
             plan.append(("dp-play", encoders[0], [args.play], None, args.steps, args.stop_at))
         if "dp-play-curve" in wanted and args.play is not None:
-            plan += [(f"dp-play@{k}", encoders[0], [args.play], successes_by(args.play, task, k), args.steps,
-                      args.stop_at) for k in args.curve_at]
+            plan += [(f"dp-play@{k}", encoders[0], [args.play], successes_in([args.play], task, k),
+                      args.steps, args.stop_at) for k in args.curve_at]
         tether_log = args.work / "logs" / f"{task}-tether.json"
         if "tether" in wanted and args.collect and not tether_log.is_file():
             pending.append({"task": task, "row": "tether (10 demos)"})
