@@ -60,7 +60,6 @@ HOME_SETTLE_S = 0.3  # s held at home before the next observation
 _world_ids = itertools.count()
 
 
-
 @dataclass
 class _Scratch:
     """One camera's reusable frames: the raw render, and the sensor's noise and gained image
@@ -75,6 +74,7 @@ class _Scratch:
         flat = (height, width * 3)
         return cls(np.empty((height, width, 3), np.uint8), np.empty(flat, np.float32),
                    np.empty(flat, np.float32))
+
 
 class SimWorld:
     """MuJoCo world built from a scene config. Not thread-safe; one per process or thread."""
