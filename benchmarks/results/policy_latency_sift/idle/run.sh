@@ -1,4 +1,6 @@
 #!/bin/bash
+# Paths as run: /tmp/lead/base = `git worktree add /tmp/lead/base ba16621`; /tmp/sift-speed/demos =
+# a copy of runs/bench/v10/demos (videos symlinked) so the feature caches do not land in it.
 # idle-machine sift latency, base (ba16621) vs now, interleaved; empty feature cache (cold) then the same again (disk)
 export MUJOCO_GL=egl OMP_WAIT_POLICY=PASSIVE
 for r in 1 2; do
