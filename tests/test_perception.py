@@ -116,3 +116,17 @@ def test_shade_gate_drops_light_drift_and_keeps_objects():
     assert plain[:, 2 * w // 3 + 5:].mean() > 0.5  # the plain test calls the brighter wall changed
     assert gated[:, 2 * w // 3 + 5:].mean() < 0.01  # the gate does not
     assert gated[45:65, 25:45].all()  # the object is kept whole
+
+
+def test_shade_only_everywhere_equals_shade_only_where_asked():
+    from tether.perception.masks import ShadeGate, shade_only
+
+    rng = np.random.default_rng(1)
+    bg = rng.integers(60, 200, (40, 50, 3), dtype=np.uint8)
+    img = np.clip(bg * 1.1 + rng.normal(0, 3, bg.shape), 0, 255).astype(np.uint8)
+    img[10:20, 10:20] = (20, 200, 30)  # a green object: not a change of brightness alone
+    where = rng.random(bg.shape[:2]) < 0.3
+    full = shade_only(bg, img, ShadeGate())
+    part = shade_only(bg, img, ShadeGate(), where=where)
+    assert np.array_equal(part, full & where)
+    assert not full[12:18, 12:18].any() and full.mean() > 0.5

@@ -52,12 +52,18 @@ def shade_only(background: NDArray[np.uint8], image: NDArray[np.uint8], gate: Sh
     sa, sb = a.sum(axis=-1) + 1e-3, b.sum(axis=-1) + 1e-3
     lit = (sa > gate.dark) & (sb > gate.dark)
     g = float(np.median((sb / sa)[lit][::7])) if lit.sum() > 100 else 1.0
+
+    def test(pa: NDArray[np.float32], pb: NDArray[np.float32], qa: NDArray[np.float32],
+             qb: NDArray[np.float32], ok: BoolArray) -> BoolArray:
+        chroma = np.abs(pb / qb[..., None] - pa / qa[..., None]).max(axis=-1)
+        r = qb / (g * qa)
+        return ok & (chroma < gate.chroma) & (r < gate.ratio) & (r > 1.0 / gate.ratio)
+
+    if where is None:
+        return test(a, b, sa, sb, lit)
     out = np.zeros(sa.shape, bool)
-    idx = np.nonzero(np.ones(sa.shape, bool) if where is None else where)
-    pa, pb, qa, qb = a[idx], b[idx], sa[idx], sb[idx]
-    chroma = np.abs(pb / qb[:, None] - pa / qa[:, None]).max(axis=-1)
-    r = qb / (g * qa)
-    out[idx] = lit[idx] & (chroma < gate.chroma) & (r < gate.ratio) & (r > 1.0 / gate.ratio)
+    idx = np.nonzero(where)
+    out[idx] = test(a[idx], b[idx], sa[idx], sb[idx], lit[idx])
     return out
 
 
