@@ -26,3 +26,20 @@ def test_errors():
         Normalizer.fit(np.array([[np.nan]]))
     with pytest.raises(LearnError, match="missing"):
         Stats.load(__import__("pathlib").Path("/nonexistent/stats.json"))
+
+
+def test_a_constant_dimension_comes_back_as_its_constant():
+    """Top-down actions: a tilt entry that never varied must not return the model's error unscaled."""
+    x = np.c_[np.linspace(0.3, 0.8, 7), np.full(7, 1e-5)]
+    n = Normalizer.fit(x)
+    back = n.unnormalize(np.array([[0.5, 0.7], [-1.0, -1.0]]))
+    np.testing.assert_allclose(back[:, 1], 1e-5)
+    np.testing.assert_allclose(back[:, 0], [0.675, 0.3])
+
+
+def test_min_span_widens_a_narrow_range_about_its_centre():
+    x = np.c_[np.linspace(0.0, 1.0, 5), np.linspace(0.01, 0.02, 5)]
+    n = Normalizer.fit(x, min_span=[0.1, 0.2])
+    np.testing.assert_allclose(n.low, [0.0, -0.085]) and np.testing.assert_allclose(n.high, [1.0, 0.115])
+    assert np.abs(n.normalize(x)[:, 1]).max() <= 0.05 + 1e-12  # a small change reads as small
+    np.testing.assert_allclose(n.unnormalize(n.normalize(x)), x)

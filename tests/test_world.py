@@ -189,6 +189,26 @@ def test_camera_sensor_adds_the_configured_noise_and_is_reproducible(camera_worl
     assert not np.array_equal(w.render([cam])[cam], a)
 
 
+def test_the_light_drifts_between_episodes_not_between_pieces_of_one(camera_world):
+    """A closed-loop policy executes many pieces: they keep the episode's light, which the first
+    execute after a reset, a trip home or a reseed draws anew."""
+    w = camera_world
+    w.seed_noise(3)
+    w.reset({})
+
+    def light():
+        return w.model.light_diffuse.copy(), w.model.light_dir.copy()
+
+    hold = w.hold_action()[None]
+    w.execute(hold)
+    first = light()
+    w.execute(hold)
+    assert all(np.array_equal(a, b) for a, b in zip(first, light(), strict=True))
+    w.go_home()
+    w.execute(w.hold_action()[None])
+    assert not np.array_equal(first[0], light()[0])
+
+
 def test_render_refuses_an_out_array_it_cannot_write_into(camera_world):
     """A strided or mis-shaped destination would silently receive nothing: it is an error."""
     w = camera_world

@@ -118,8 +118,15 @@ class InferenceConfig:
     # training cache's precision, rounds by up to 0.016); executed actions within 0.001 mm
     freeze: bool = True
     device: str = "cpu"
+    # normalised proprioception is clipped to +-this before it conditions the model (training's
+    # lies in [-1, 1]): a state far outside anything seen (a grasp closed on nothing, a tilt) then
+    # reads as the nearest edge instead of driving the network somewhere arbitrary. None: no clip
+    proprio_clip: float | None = 1.5
 
     def __post_init__(self) -> None:
+        if self.proprio_clip is not None and self.proprio_clip < 1.0:
+            raise LearnError(f"inference.proprio_clip must be >= 1 (training lies in [-1, 1]) or None, "
+                             f"got {self.proprio_clip}")
         if self.threads is not None and self.threads < 1:
             raise LearnError(f"inference.threads must be >= 1 or None, got {self.threads}")
         if self.inference_steps is not None and self.inference_steps < 1:

@@ -1,9 +1,13 @@
 """Min-max normalisation to [-1, 1] from the training episodes' statistics.
 
 The diffusion model works in [-1, 1] (its samples are clipped there), so actions and
-proprioception are scaled per dimension by the range seen in training. Dimensions that never
-vary (a gripper always open, say) are only centred. The stats are saved as JSON beside the
-checkpoint and must travel with it.
+proprioception are scaled per dimension by the range seen in training. A dimension that never
+varies (the tilt entries of a gripper that always points down, say) is only centred, and comes
+back out of :meth:`Normalizer.unnormalize` as its constant: the model's error there would
+otherwise return unscaled (a tilt of several degrees per action). ``fit(min_span=...)`` widens a
+dimension's range to a floor, so that an input that barely varied in training (a measured tilt of
+a fraction of a degree) is not stretched far out of [-1, 1] by a small change at run time. The
+stats are saved as JSON beside the checkpoint and must travel with it.
 """
 
 from __future__ import annotations
@@ -27,13 +31,20 @@ class Normalizer:
     high: NDArray[np.float64]
 
     @classmethod
-    def fit(cls, values: ArrayLike) -> Normalizer:
+    def fit(cls, values: ArrayLike, min_span: ArrayLike | None = None) -> Normalizer:
+        """The per-dimension range of ``values`` (N, D); with ``min_span`` (D,), each range is
+        widened about its centre to at least that span."""
         v = np.asarray(values, float)
         if v.ndim != 2 or len(v) == 0:
             raise LearnError(f"normaliser needs (N, D) values with N > 0, got shape {v.shape}")
         if not np.all(np.isfinite(v)):
             raise LearnError("normaliser values contain NaN or inf")
-        return cls(v.min(axis=0), v.max(axis=0))
+        low, high = v.min(axis=0), v.max(axis=0)
+        if min_span is not None:
+            floor = np.broadcast_to(np.asarray(min_span, float), low.shape)
+            centre, half = (low + high) / 2, np.maximum(high - low, floor) / 2
+            low, high = centre - half, centre + half
+        return cls(low, high)
 
     @property
     def dim(self) -> int:
@@ -50,8 +61,10 @@ class Normalizer:
         return (np.asarray(x, float) - c) / h
 
     def unnormalize(self, y: ArrayLike) -> NDArray[np.float64]:
+        """Back to world units; a dimension that never varied in training is its constant."""
         c, h = self._scale()
-        return np.asarray(y, float) * h + c
+        out = np.asarray(y, float) * h + c
+        return np.where(self.high - self.low > _MIN_RANGE, out, c)
 
     def to_dict(self) -> dict[str, list[float]]:
         return {"min": self.low.tolist(), "max": self.high.tolist()}

@@ -134,6 +134,8 @@ class ChunkPolicy:
             self._encode(obs)
         items = np.stack([[self._items[(o.frame_id, c)] for c in self.cameras] for o in recent])[None]
         proprio = self.stats.proprio.normalize(state_to_proprio(np.stack([o.robot.vector() for o in recent])))
+        if self.inference.proprio_clip is not None:
+            proprio = np.clip(proprio, -self.inference.proprio_clip, self.inference.proprio_clip)
         with torch.inference_mode():
             cond = self.model.condition(to_tensor(items).to(self.device),
                                         torch.from_numpy(proprio[None]).float().to(self.device))

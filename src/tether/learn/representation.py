@@ -17,6 +17,10 @@ from tether.rotations import matrix_to_quat, quat_to_matrix
 
 MODEL_ACTION_DIM = 10
 PROPRIO_DIM = 10
+# the least range each proprioception entry is normalised over (tcp xyz m, the 6-D rotation's
+# entries, finger width m): a top-down gripper's tilt entries barely move in training (~0.015),
+# and a 1 degree tilt at run time must not read as a value far outside anything seen
+PROPRIO_MIN_SPAN = np.array([0.02] * 3 + [0.2] * 6 + [0.04])
 _TCP = slice(STATE_NAMES.index("tcp_x"), STATE_NAMES.index("tcp_z") + 1)
 _TCP_QUAT = slice(STATE_NAMES.index("tcp_qw"), STATE_NAMES.index("tcp_qz") + 1)
 _WIDTH = STATE_NAMES.index("finger_width")

@@ -29,7 +29,7 @@ from tether.learn.config import DataConfig
 from tether.learn.encoders import Encoder
 from tether.learn.errors import LearnError
 from tether.learn.normalize import Normalizer, Stats
-from tether.learn.representation import actions_to_model, state_to_proprio
+from tether.learn.representation import PROPRIO_MIN_SPAN, actions_to_model, state_to_proprio
 
 
 @dataclass(frozen=True)
@@ -127,7 +127,7 @@ class TrainingData:
             if progress is not None:
                 progress(k + 1, len(self.refs))
         self.stats = stats or Stats(Normalizer.fit(np.concatenate(self.actions)),
-                                    Normalizer.fit(np.concatenate(self.proprio)))
+                                    Normalizer.fit(np.concatenate(self.proprio), PROPRIO_MIN_SPAN))
         self._nactions = [self.stats.action.normalize(a).astype(np.float32) for a in self.actions]
         self._nproprio = [self.stats.proprio.normalize(p).astype(np.float32) for p in self.proprio]
         self.index = np.array([(e, t) for e, a in enumerate(self.actions) for t in range(len(a))], np.int64)

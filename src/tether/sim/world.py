@@ -127,6 +127,9 @@ class SimWorld:
         self._camera_rng = np.random.default_rng(noise_seed)
         self._light_base = (self.model.light_diffuse.copy(), self.model.light_dir.copy(),
                             self.model.vis.headlight.ambient.copy(), self.model.vis.headlight.diffuse.copy())
+        # the light drifts between episodes, not within one: the first execute after a reset, a
+        # trip home or a reseed draws a new light (a closed-loop policy executes many pieces)
+        self._relight_due = True
         self.gripper_closed = False
         self.last_action: NDArray[np.float64] | None = None
         self.time_steps = 0
@@ -187,6 +190,7 @@ class SimWorld:
         if settle:
             self.settle()
         self.time_steps = 0
+        self._relight_due = True
 
     def settle(self) -> None:
         """Free physics for ``settle_seconds`` with the servos holding, so objects come to rest."""
@@ -255,10 +259,14 @@ class SimWorld:
 
     def execute(self, actions: ArrayLike, *, record: Recording | None = None,
                 on_step: Callable[[int], None] | None = None) -> Outcome:
-        """Run ``actions`` open-loop; with ``record``, the rollout comes back as an episode."""
+        """Run ``actions`` open-loop; with ``record``, the rollout comes back as an episode. The
+        first execute of an episode (after :meth:`reset`, :meth:`go_home` or :meth:`seed_noise`)
+        drifts the light first; the pieces a closed-loop policy executes after it keep that light."""
         from tether.sim.rollout import run
 
-        self.relight()
+        if self._relight_due:
+            self.relight()
+            self._relight_due = False
         return run(self, actions, record, on_step)
 
     def go_home(self) -> Outcome:
@@ -267,6 +275,7 @@ class SimWorld:
         hz = self.config.control_hz
         start = self.joint_positions()
         steps = 0
+        self._relight_due = True
         # let go first, holding the arm where it is
         hold = self.hold_action()
         hold[7] = 0.0
@@ -447,6 +456,7 @@ class SimWorld:
         any Ray worker give the sequential run's)."""
         self._camera_rng = np.random.default_rng(seed)
         self.relight()
+        self._relight_due = True
 
     def relight(self) -> None:
         """A small random drift of the room's lights (``[lighting]``): brightness and direction."""
