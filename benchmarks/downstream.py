@@ -67,11 +67,13 @@ def demo_sets(root: Path, task: str) -> list[Path]:
 
 
 def train_row(data: list[Path], ckpt: Path, task: str, encoder: str, episodes: int | None,
-              steps: int, stop_at: int | None, threads: int | None = None) -> dict[str, Any]:
+              steps: int, stop_at: int | None, threads: int | None = None, head: str = "keypoints"
+              ) -> dict[str, Any]:
     """Train (or resume) one row's policy; CPU seconds of caching are summed over calls."""
     from tether.learn.train import train
 
-    pcfg = PolicyConfig(task, replace(DataConfig(), max_episodes=episodes), EncoderConfig(name=encoder))
+    pcfg = PolicyConfig(task, replace(DataConfig(), max_episodes=episodes),
+                        EncoderConfig(name=encoder, head=head))
     tcfg = replace(TrainConfig(), steps=steps, checkpoint_every=100)
     if threads is not None:  # not part of what a run computes (resumable with another value)
         tcfg = replace(tcfg, threads=threads)
@@ -214,6 +216,8 @@ def main() -> None:
                     help="play attempts at which the dp-play-curve rows cut the play data")
     ap.add_argument("--threads", type=int, default=None,
                     help="torch threads per training (default TrainConfig's); 1 when rows run side by side")
+    ap.add_argument("--head", default=EncoderConfig().head,
+                    help="what the trainable head makes of a frozen encoder's maps (keypoints|flatten)")
     ap.add_argument("--collect", action="store_true",
                     help="train and evaluate nothing: report the rows whose evaluation is in --work, and "
                          "how far the others got")
@@ -252,8 +256,9 @@ def main() -> None:
                          "success_rate": r["success_rate"], "ci95": wilson(r["successes"], r["trials"]),
                          "train_cpu_s": 0.0})
         for name, enc, data, n, steps, stop_at in plan:
-            ckpt = args.work / task / (name if name.endswith(enc) else f"{name}-{enc}")
-            log = args.work / "logs" / f"{task}-{name}.json"
+            head = "" if args.head == EncoderConfig().head else f"-{args.head}"
+            ckpt = args.work / task / ((name if name.endswith(enc) else f"{name}-{enc}") + head)
+            log = args.work / "logs" / f"{task}-{name}{head}.json"
             if args.collect and not log.is_file():
                 prog = ckpt / "progress.json"
                 p = json.loads(prog.read_text()) if prog.is_file() else {}
@@ -267,7 +272,7 @@ def main() -> None:
                       flush=True)
                 continue
             print(f"[{task}] {name}: train {enc} on {n or have} episodes of {data}", flush=True)
-            tr = train_row(data, ckpt, task, enc, n, steps, stop_at, args.threads)
+            tr = train_row(data, ckpt, task, enc, n, steps, stop_at, args.threads, args.head)
             print(f"[{task}] {name}: evaluate {args.trials} trials", flush=True)
             ev = eval_row(ckpt, task, args.trials, args.seed, log)
             if enc not in per_frame:
@@ -275,7 +280,7 @@ def main() -> None:
             cache_s = per_frame[enc] * tr["frames"] * len(DataConfig().cameras)
             cpu_h = (tr["cpu_s"] + cache_s) / 3600
             rows.append({"task": task, "row": name, "policy": "diffusion", "encoder": enc,
-                         "checkpoint": str(ckpt),
+                         "head": args.head, "checkpoint": str(ckpt),
                          "data": [str(d) for d in data], "episodes": tr["episodes"], "frames": tr["frames"],
                          "steps": tr["steps"], "schedule_steps": steps, "final_loss": tr["final_loss"],
                          "trials": ev["trials"],
