@@ -88,15 +88,26 @@ def closed_loop(policy: ChunkPolicy, task: str, seed: int, chunks: int) -> list[
     commanded actions and the measured robot state."""
     from tether.episode import STATE_NAMES
     from tether.learn.rollout import rollout
-    from tether.sim.evaluation import trial_rng
+    from tether.rotations import quat_to_matrix
+    from tether.sim.evaluation import NOISE_SALT, TRIAL_SALT, trial_rng
     from tether.sim.world import SimWorld
     from tether.world import Recording
 
     tcp = slice(STATE_NAMES.index("tcp_x"), STATE_NAMES.index("tcp_z") + 1)
+    obj = task.split("-")[0]
     world = SimWorld()
+    seen: list[np.ndarray] = []  # the moved object's position after each chunk (the harness's truth)
+
+    def after_chunk() -> bool:
+        seen.append(world.truth.object_poses()[obj].position.copy())
+        return False
+
     try:
         world.truth.reset_scene(trial_rng(seed, 0), task)
-        res = rollout(world, policy, max_steps=chunks * policy.action_steps, record=Recording(task, task))
+        world.seed_noise([seed, TRIAL_SALT, 0, NOISE_SALT])  # as the evaluation's trial 0
+        start = world.truth.object_poses()[obj].position.copy()
+        res = rollout(world, policy, max_steps=chunks * policy.action_steps, record=Recording(task, task),
+                      done=after_chunk)
     finally:
         world.close()
     rows = []
@@ -105,12 +116,31 @@ def closed_loop(policy: ChunkPolicy, task: str, seed: int, chunks: int) -> list[
         # each piece's episode ends with its hold row: the chunk's actions are the rows before it
         commanded = np.concatenate([head.actions[:-1], last.actions[:-1]])
         measured = last.state[-1, tcp]
+        # how far each commanded gripper axis tilts from pointing straight down
+        down = quat_to_matrix(commanded[:, 3:7])[:, :, 2] @ np.array([0.0, 0.0, -1.0])
+        tilt = np.degrees(np.arccos(np.clip(down, -1.0, 1.0)))
+        where = seen[k] if k < len(seen) else start
         rows.append({"chunk": k, "commanded_first": commanded[0, :3].round(3).tolist(),
                      "commanded_last": commanded[-1, :3].round(3).tolist(),
                      "measured_tcp": measured.round(3).tolist(),
                      "tracking_mm": float(np.linalg.norm(measured - commanded[-1, :3]) * 1000),
+                     "tilt_deg_max": float(tilt.max()),
+                     "object": obj, "object_xyz": where.round(3).tolist(),
+                     "object_moved_mm": float(np.linalg.norm(where - start) * 1000),
+                     "tcp_to_object_xy_mm": float(np.linalg.norm(measured[:2] - where[:2]) * 1000),
                      "gripper": commanded[:, 7].round().astype(int).tolist()})
     return rows
+
+
+def print_closed_loop(rows: list[dict[str, Any]]) -> None:
+    print("\n| chunk | commanded first -> last | measured TCP | tracking mm | tilt deg (max) "
+          "| object (moved mm) | TCP to object, xy mm | gripper |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['chunk']} | {r['commanded_first']} -> {r['commanded_last']} | {r['measured_tcp']} | "
+              f"{r['tracking_mm']:.0f} | {r['tilt_deg_max']:.1f} | {r['object_xyz']} "
+              f"({r['object_moved_mm']:.0f}) | {r['tcp_to_object_xy_mm']:.0f} | "
+              f"{''.join(map(str, r['gripper']))} |")
 
 
 def _ridge_loo(x: np.ndarray, y: np.ndarray, lam: float) -> float:
@@ -158,9 +188,19 @@ def main() -> None:
     ap.add_argument("--probe-object", default=None,
                     help="object whose start the probe predicts (default: the task name's first word)")
     ap.add_argument("--probe-episodes", type=int, default=80)
+    ap.add_argument("--only", choices=("all", "closed-loop"), default="all",
+                    help="closed-loop: only check 3, which needs no training data (a copied checkpoint)")
     args = ap.parse_args()
     policy = ChunkPolicy(args.ckpt, InferenceConfig(freeze=False))
     policy.model.eval()
+    if args.only == "closed-loop":
+        cl = closed_loop(policy, policy.task, args.rollout_seed, args.chunks)
+        print_closed_loop(cl)
+        if args.out:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(json.dumps({"checkpoint": str(args.ckpt), "task": policy.task,
+                                            "closed_loop": cl}, indent=2) + "\n")
+        return
     refs = ck.load_episodes(args.ckpt)[: args.episodes]
     data = TrainingData(refs, policy.config.data, policy.model.encoder, policy.stats)
     batch = data.sample(args.windows, np.random.default_rng(1))
@@ -183,11 +223,7 @@ def main() -> None:
           f"trained head {pr['head_mm']:.1f} mm, raw frozen maps {pr['raw_maps_mm']:.1f} mm, "
           f"the mean {pr['mean_predictor_mm']:.1f} mm")
     cl = closed_loop(policy, policy.task, args.rollout_seed, args.chunks)
-    print("\n| chunk | commanded first -> last | measured TCP | tracking mm | gripper |")
-    print("|---|---|---|---|---|")
-    for r in cl:
-        print(f"| {r['chunk']} | {r['commanded_first']} -> {r['commanded_last']} | {r['measured_tcp']} | "
-              f"{r['tracking_mm']:.0f} | {''.join(map(str, r['gripper']))} |")
+    print_closed_loop(cl)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         report = {"checkpoint": str(args.ckpt), "task": policy.task, "episodes": len(refs),
