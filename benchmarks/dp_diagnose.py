@@ -89,7 +89,7 @@ def closed_loop(policy: ChunkPolicy, task: str, seed: int, chunks: int) -> list[
     from tether.episode import STATE_NAMES
     from tether.learn.rollout import rollout
     from tether.rotations import quat_to_matrix
-    from tether.sim.evaluation import NOISE_SALT, TRIAL_SALT, trial_rng
+    from tether.sim.evaluation import trial_noise_seed, trial_rng
     from tether.sim.world import SimWorld
     from tether.world import Recording
 
@@ -104,7 +104,7 @@ def closed_loop(policy: ChunkPolicy, task: str, seed: int, chunks: int) -> list[
 
     try:
         world.truth.reset_scene(trial_rng(seed, 0), task)
-        world.seed_noise([seed, TRIAL_SALT, 0, NOISE_SALT])  # as the evaluation's trial 0
+        world.seed_noise(trial_noise_seed(seed, 0))  # as the evaluation's trial 0
         start = world.truth.object_poses()[obj].position.copy()
         res = rollout(world, policy, max_steps=chunks * policy.action_steps, record=Recording(task, task),
                       done=after_chunk)

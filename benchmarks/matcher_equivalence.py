@@ -20,7 +20,7 @@ import numpy as np
 
 from tether.correspondence.base import View
 from tether.correspondence.registry import make_matcher
-from tether.sim.evaluation import NOISE_SALT, TRIAL_SALT, _demos_and_world, trial_rng
+from tether.sim.evaluation import _demos_and_world, trial_noise_seed, trial_rng
 
 CAMERAS = ("left", "right")
 
@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> None:
         matcher = make_matcher(args.backend, truth=world.truth)
         for trial in range(args.trials):
             world.truth.reset_scene(trial_rng(args.seed, trial), task)
-            world.seed_noise([args.seed, TRIAL_SALT, trial, NOISE_SALT])
+            world.seed_noise(trial_noise_seed(args.seed, trial))
             obs = world.observe()
             for cam in CAMERAS:
                 scene = View.of(obs, cam)

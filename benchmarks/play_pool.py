@@ -18,25 +18,25 @@ import json
 from pathlib import Path
 from typing import Any
 
-from tether.play.record import AttemptRecord
+from tether.play.record import AttemptRecord, PlayLogError, parse_log
 from tether.play.report import build_report
 
 
 def read_records(path: Path) -> list[AttemptRecord]:
     """Every committed attempt of a log; unlike ``read_log`` a torn last line is an error here
     (a committed result file should have none) and the file is never changed."""
-    opener = gzip.open if path.suffix == ".gz" else open
-    with opener(path, "rt") as f:
-        lines = f.read().splitlines()
-    out = []
-    for n, line in enumerate(lines):
-        try:
-            out.append(AttemptRecord.from_json(json.loads(line)))
-        except json.JSONDecodeError as e:
-            raise SystemExit(f"{path}: line {n + 1} is not JSON ({e})") from None
-    if not out:
+    data = path.read_bytes()
+    if path.suffix == ".gz":
+        data = gzip.decompress(data)
+    try:
+        records, good = parse_log(data, path)
+    except PlayLogError as e:
+        raise SystemExit(str(e)) from None
+    if good < len(data):
+        raise SystemExit(f"{path}: line {len(records) + 1} is torn (not JSON or no newline)")
+    if not records:
         raise SystemExit(f"{path}: no attempts")
-    return out
+    return records
 
 
 def summarise(records: list[AttemptRecord]) -> dict[str, Any]:

@@ -185,12 +185,10 @@ def _load(cls: type[T], d: dict[str, Any]) -> T:
         raise PlayLogError(f"{cls.__name__}: {exc}") from exc
 
 
-def read_log(path: Path) -> list[AttemptRecord]:
-    """Committed attempt records; a torn last line (a kill mid-write) is dropped and cut off."""
-    if not path.exists():
-        return []
+def parse_log(data: bytes, path: Path) -> tuple[list[AttemptRecord], int]:
+    """The committed records of a log's bytes and how many bytes they fill; a torn last line is
+    left out (a bad line anywhere else is an error naming ``path``)."""
     records, good = [], 0
-    data = path.read_bytes()
     lines = data.splitlines(keepends=True)
     for n, line in enumerate(lines):
         try:
@@ -204,6 +202,15 @@ def read_log(path: Path) -> list[AttemptRecord]:
             break
         records.append(AttemptRecord.from_json(raw))
         good += len(line)
+    return records, good
+
+
+def read_log(path: Path) -> list[AttemptRecord]:
+    """Committed attempt records; a torn last line (a kill mid-write) is dropped and cut off."""
+    if not path.exists():
+        return []
+    data = path.read_bytes()
+    records, good = parse_log(data, path)
     if good < len(data):
         with open(path, "r+b") as f:
             f.truncate(good)

@@ -51,6 +51,12 @@ def trial_rng(seed: int, trial: int) -> np.random.Generator:
     return np.random.default_rng([seed, TRIAL_SALT, trial])
 
 
+def trial_noise_seed(seed: int, trial: int) -> list[int]:
+    """The seed of a trial's camera noise and light drift (``SimWorld.seed_noise``): its own stream
+    beside the scene's, so a trial looks the same whatever ran before it."""
+    return [seed, TRIAL_SALT, trial, NOISE_SALT]
+
+
 def task_spec(task: str):
     """The method's spec of a sim task (drop-off check, instruction), if it is a play task."""
     return TaskLibrary.default().specs.get(task)
@@ -166,7 +172,7 @@ class TrialRunner:
         """Trial ``trial`` of seed ``seed``: its result, and its episode when the cell records."""
         world, task = self.world, self.cell.task
         world.truth.reset_scene(trial_rng(seed, trial), task)
-        world.seed_noise([seed, TRIAL_SALT, trial, NOISE_SALT])  # the cameras' noise, the light's drift
+        world.seed_noise(trial_noise_seed(seed, trial))  # the cameras' noise, the light's drift
         obs = world.observe()
         t0 = time.perf_counter()
         try:
@@ -304,7 +310,7 @@ def run_with_pictures(
                               make_matcher(cross_view, truth=world.truth) if cross_view else None,
                               feature_cache=FeatureCache(feature_cache_dir(demos)))
         world.truth.reset_scene(trial_rng(seed, trial), task)
-        world.seed_noise([seed, TRIAL_SALT, trial, NOISE_SALT])  # as the trial's (TrialRunner.run)
+        world.seed_noise(trial_noise_seed(seed, trial))  # as the trial's (TrialRunner.run)
         obs = world.observe()
         views = policy.views(obs)
         report: dict[str, Any] = {"task": task, "seed": seed, "trial": trial,

@@ -28,7 +28,7 @@ from tether.learn.predictor import ChunkPolicy
 from tether.learn.rollout import RolloutResult, rollout, rollout_video_frames
 from tether.sim.challenge.config import scene_for
 from tether.sim.config import SceneConfig, load_config
-from tether.sim.evaluation import NOISE_SALT, TRIAL_SALT, trial_rng
+from tether.sim.evaluation import trial_noise_seed, trial_rng
 from tether.sim.tasks import get_task, instruction
 from tether.sim.world import SimWorld
 from tether.world import Recording, World
@@ -169,7 +169,7 @@ def evaluate_checkpoint(
             truth.reset_scene(trial_rng(seed, trial), task)
             # the trial's camera noise and light from its own seed (as the Tether policy's trials):
             # each trial reproduces alone, whatever ran before it
-            sim.seed_noise([seed, TRIAL_SALT, trial, NOISE_SALT])
+            sim.seed_noise(trial_noise_seed(seed, trial))
             if seen_in_training(sim, layouts):
                 raise TetherError(f"trial {trial} (seed {seed}) starts from a training episode's scene")
             start = truth.snapshot()

@@ -456,7 +456,7 @@ class SimWorld:
         any Ray worker give the sequential run's)."""
         self._camera_rng = np.random.default_rng(seed)
         self.relight()
-        self._relight_due = True
+        self._relight_due = True  # the episode's execute draws once more, as every seeded trial did
 
     def relight(self) -> None:
         """A small random drift of the room's lights (``[lighting]``): brightness and direction."""
