@@ -85,3 +85,18 @@ def test_defaults_and_bad_settings(ckpt):
         ChunkPolicy(ckpt, InferenceConfig(inference_steps=101))
     with pytest.raises(LearnError, match="threads must be >= 1"):
         InferenceConfig(threads=0)
+
+
+def test_action_steps_override_executes_a_prefix_of_the_same_chunk(ckpt):
+    full, short = ChunkPolicy(ckpt), ChunkPolicy(ckpt, InferenceConfig(action_steps=3))
+    assert (full.action_steps, short.action_steps) == (8, 3)
+    full.reset(seed=5)
+    short.reset(seed=5)
+    history = [obs(0), obs(1)]
+    np.testing.assert_array_equal(short.act(history), full.act(history)[:3])
+    most = full.config.data.horizon - full.obs_steps + 1
+    assert ChunkPolicy(ckpt, InferenceConfig(action_steps=most)).act(history).shape == (most, 8)
+    with pytest.raises(LearnError, match="exceeds what a chunk predicts"):
+        ChunkPolicy(ckpt, InferenceConfig(action_steps=most + 1))
+    with pytest.raises(LearnError, match="action_steps must be >= 1"):
+        InferenceConfig(action_steps=0)

@@ -123,6 +123,8 @@ def eval_cmd(
     threads: Annotated[int, typer.Option("--threads", help="torch threads for inference.")] = _I.threads or 1,
     inference_steps: Annotated[int | None, typer.Option("--inference-steps", help="DDIM steps per chunk "
                                                         "(default: the checkpoint's).")] = None,
+    action_steps: Annotated[int | None, typer.Option("--action-steps", help="Actions executed per "
+                                                     "policy step (default: the checkpoint's).")] = None,
     eager: Annotated[bool, typer.Option("--eager", help="Run the networks eagerly, not as frozen "
                                         "graphs.")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
@@ -130,7 +132,7 @@ def eval_cmd(
     """Evaluate a checkpoint closed-loop in the simulated world; success from its predicates."""
     try:
         inference = InferenceConfig(threads=threads, inference_steps=inference_steps, freeze=not eager,
-                                    device=device)
+                                    device=device, action_steps=action_steps)
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
         evaluate_checkpoint = evaluator(world)

@@ -122,8 +122,14 @@ class InferenceConfig:
     # lies in [-1, 1]): a state far outside anything seen (a grasp closed on nothing, a tilt) then
     # reads as the nearest edge instead of driving the network somewhere arbitrary. None: no clip
     proprio_clip: float | None = 1.5
+    # actions executed per policy step (None: the checkpoint's data.action_steps). Fewer looks
+    # again sooner (more closed-loop, more inference per second); it must stay within the
+    # predicted horizon: 1 <= action_steps <= horizon - obs_steps + 1
+    action_steps: int | None = None
 
     def __post_init__(self) -> None:
+        if self.action_steps is not None and self.action_steps < 1:
+            raise LearnError(f"inference.action_steps must be >= 1 or None, got {self.action_steps}")
         if self.proprio_clip is not None and self.proprio_clip < 1.0:
             raise LearnError(f"inference.proprio_clip must be >= 1 (training lies in [-1, 1]) or None, "
                              f"got {self.proprio_clip}")

@@ -48,6 +48,13 @@ class ChunkPolicy:
                 raise LearnError(f"inference_steps must lie in 1..{self.config.diffusion.train_timesteps}")
             diffusion = replace(self.config.diffusion, inference_steps=steps)
             self.config = replace(self.config, diffusion=diffusion)
+        k = self.inference.action_steps
+        if k is not None:
+            most = self.config.data.horizon - self.config.data.obs_steps + 1
+            if k > most:
+                raise LearnError(f"inference.action_steps {k} exceeds what a chunk predicts after its "
+                                 f"observations ({most} = horizon {self.config.data.horizon} - obs_steps "
+                                 f"{self.config.data.obs_steps} + 1)")
         self.stats = Stats.load(self.checkpoint / ck.STATS)
         if self.inference.threads is not None:
             torch.set_num_threads(self.inference.threads)
@@ -98,7 +105,8 @@ class ChunkPolicy:
 
     @property
     def action_steps(self) -> int:
-        return self.config.data.action_steps
+        """Actions executed per policy step: the inference override, else the trained default."""
+        return self.inference.action_steps or self.config.data.action_steps
 
     def reset(self, seed: int | None = None) -> None:
         """Forget cached per-frame items (a new episode); reseed the sampling noise."""
