@@ -55,6 +55,7 @@ class ChunkPolicy:
                 raise LearnError(f"inference.action_steps {k} exceeds what a chunk predicts after its "
                                  f"observations ({most} = horizon {self.config.data.horizon} - obs_steps "
                                  f"{self.config.data.obs_steps} + 1)")
+            self.config = replace(self.config, data=replace(self.config.data, action_steps=k))
         self.stats = Stats.load(self.checkpoint / ck.STATS)
         if self.inference.threads is not None:
             torch.set_num_threads(self.inference.threads)
@@ -105,8 +106,7 @@ class ChunkPolicy:
 
     @property
     def action_steps(self) -> int:
-        """Actions executed per policy step: the inference override, else the trained default."""
-        return self.inference.action_steps or self.config.data.action_steps
+        return self.config.data.action_steps
 
     def reset(self, seed: int | None = None) -> None:
         """Forget cached per-frame items (a new episode); reseed the sampling noise."""

@@ -17,11 +17,11 @@ for name, files in {
     "tether, 10 demos (seed 0)": ["pineapple-table-bowl-tether-seed0.json"],
 }.items():
     logs = [json.loads((here / "trials" / f).read_text()) for f in files]
-    k = sum(int(r["success"]) for d in logs for r in d["results"])
-    n = sum(len(d["results"]) for d in logs)
+    per_seed = [sum(int(r["success"]) for r in d["results"]) for d in logs]
+    k, n = sum(per_seed), sum(len(d["results"]) for d in logs)
     lo, hi = wilson(k, n)
     rows.append({"row": name, "successes": k, "trials": n, "success_rate": k / n, "ci95": [lo, hi],
-                 "per_seed": [sum(int(r["success"]) for r in d["results"]) for d in logs], "files": files})
+                 "per_seed": per_seed, "files": files})
 (here / "pooled.json").write_text(json.dumps({"task": "pineapple-table-bowl", "rows": rows}, indent=2) + "\n")
 print("| row | successes | rate | 95 % CI | per seed |\n|---|---|---|---|---|")
 for r in rows:
