@@ -79,3 +79,18 @@ def test_smoothed_once_gives_the_same_residual_and_mask():
     assert changed(a, b, cfg)[90, 140]
     with pytest.raises(ValueError, match="differ in size"):
         residual_smoothed(fa, fb[:100], cfg)
+
+
+@pytest.mark.parametrize("radius", [1, 4, 16, 30])
+def test_dilate_ellipse_is_opencvs_ellipse_dilation(radius):
+    import cv2
+
+    from tether.change import dilate_ellipse
+
+    rng = np.random.default_rng(radius)
+    for h, w in [(48, 64), (7, 90), (90, 5)]:
+        mask = (rng.random((h, w)) > 0.97).astype(np.uint8)
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+        assert np.array_equal(dilate_ellipse(mask, radius), cv2.dilate(mask, kernel))
+    with pytest.raises(ValueError, match="2-D uint8"):
+        dilate_ellipse(np.zeros((4, 4), bool), 2)

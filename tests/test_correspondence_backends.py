@@ -225,6 +225,21 @@ def test_sift_results_do_not_depend_on_what_it_saw_before(pair):
     np.testing.assert_array_equal(r.confidence, fresh.confidence)
 
 
+def test_view_content_key_is_computed_once_and_keys_the_content():
+    from tether.correspondence.base import image_digest
+
+    img = np.zeros((6, 5, 3), np.uint8)
+    view = View(img, "left")
+    key = view.content_key()
+    assert key == image_digest(img) == image_digest(img.copy()) == View(img.copy(), "left").content_key()
+    assert view.content_key() is key  # kept: a view is hashed once, however many demos it meets
+    other = img.copy()
+    other[0, 0, 0] = 1
+    assert View(other, "left").content_key() != key
+    assert image_digest(np.zeros((5, 6, 3), np.uint8)) != key  # same bytes, other shape
+    assert ClassicalMatcher.image_key(img) == key  # the on-disk feature cache's key is unchanged
+
+
 # --- registry ----------------------------------------------------------------------------------
 
 

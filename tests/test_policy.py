@@ -183,6 +183,30 @@ def test_demo_views_are_persistent_and_the_matcher_gets_the_cache(tmp_path):
     TetherPolicy(demos, ScriptedMatcher({0: W0}), feature_cache=cache).plan(OBS)
 
 
+def test_each_demo_image_is_one_view_across_decisions():
+    """The same View object reaches the matcher at every decision (its content key is hashed once);
+    a demo whose image was replaced gets a new one."""
+    sources: list[View] = []
+
+    class Recording(ScriptedMatcher):
+        def match(self, source, pixels, target):
+            sources.append(source)
+            return super().match(source, pixels, target)
+
+    demos = [_demo(0, W0), _demo(1, W0 + 0.01)]
+    policy = TetherPolicy(demos, Recording({0: W0, 1: W0 + 0.01}))
+    policy.plan(OBS)
+    first = {(_episode_of(v), v.camera): v for v in sources}
+    sources.clear()
+    policy.plan(OBS)
+    assert len(first) == 4 and all(first[(_episode_of(v), v.camera)] is v for v in sources)
+    demos[0].images["left"] = IMG.copy()
+    sources.clear()
+    policy.plan(OBS)
+    fresh = [v for v in sources if _episode_of(v) == 0 and v.camera == "left"]
+    assert fresh and fresh[0] is not first[(0, "left")] and fresh[0].image is demos[0].images["left"]
+
+
 def test_fallback_after_a_limit_keeps_every_diagnostic_and_the_time_spent():
     """The best warped plan breaks a limit: the next best is used, and the plan still reports all
     demos' diagnostics and the matching time of the first assessment."""

@@ -9,6 +9,7 @@ matcher (the simulator's oracle) looks the origin up through its own truth handl
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -19,9 +20,16 @@ from tether.geometry import CameraCalibration
 from tether.world import Observation
 
 
+def image_digest(image: NDArray[np.uint8]) -> bytes:
+    """A content key of an image: its BLAKE2b digest and its shape."""
+    digest = hashlib.blake2b(np.ascontiguousarray(image).data, digest_size=16).digest()
+    return digest + str(image.shape).encode()
+
+
 @dataclass(frozen=True)
 class View:
-    """One camera image of a scene."""
+    """One camera image of a scene. The image must not change once the view is made (its
+    content key is computed once: a matcher compares one view with many)."""
 
     image: NDArray[np.uint8]  # (H, W, 3) RGB
     camera: str
@@ -38,6 +46,15 @@ class View:
             raise ValueError(f"view {self.camera!r}: image must be (H, W, 3), got {np.shape(img)}")
         if img.dtype != np.uint8:
             raise ValueError(f"view {self.camera!r}: image must be uint8, got {img.dtype}")
+
+    def content_key(self) -> bytes:
+        """:func:`image_digest` of the image, computed on first use and kept (hashing a 640x480
+        frame costs about 1-3 ms, and each decision matched it once per demo)."""
+        key = self.__dict__.get("_content_key")
+        if key is None:
+            key = image_digest(self.image)
+            object.__setattr__(self, "_content_key", key)
+        return key
 
     @classmethod
     def of(cls, observation: Observation, camera: str) -> View:

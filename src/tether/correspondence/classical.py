@@ -28,9 +28,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from tether.change import ChangeConfig, changed_smoothed, smooth
+from tether.change import ChangeConfig, changed_smoothed, dilate_ellipse, smooth
 from tether.change import changed as changed_pixels
-from tether.correspondence.base import MatchResult, View, check_pixels, inside
+from tether.correspondence.base import MatchResult, View, check_pixels, image_digest, inside
 from tether.correspondence.feature_cache import CachedFeatures
 
 FloatArray = NDArray[np.float64]
@@ -69,8 +69,7 @@ def change_mask(source: NDArray[np.uint8], target: NDArray[np.uint8],
 def _grown(changed: BoolArray, cfg: ChangeMaskConfig) -> BoolArray | None:
     """The changed pixels dilated by the patch radius, or None when too much changed."""
     r = max(1, round(cfg.dilation_px * changed.shape[1] / cfg.reference_width))
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-    mask = cv2.dilate(changed.astype(np.uint8), kernel).astype(bool)
+    mask = dilate_ellipse(changed.astype(np.uint8), r).astype(bool)
     if mask.mean() > cfg.max_fraction:
         return None
     return mask
@@ -403,8 +402,7 @@ class ClassicalMatcher(CachedFeatures):
 
     @staticmethod
     def image_key(image: NDArray[np.uint8]) -> bytes:
-        digest = hashlib.blake2b(np.ascontiguousarray(image).data, digest_size=16).digest()
-        return digest + str(image.shape).encode()
+        return image_digest(image)
 
     def feature_description(self) -> dict[str, Any]:
         # only what shapes the coarse grid and its descriptors: search settings can change freely
@@ -413,9 +411,10 @@ class ClassicalMatcher(CachedFeatures):
                 "patch_px": c.patch_px, "reference_width": c.reference_width,
                 "coarse_scale": c.coarse_scale, "coarse_step": c.coarse_step, "color": c.color}
 
-    def _features(self, image: NDArray[np.uint8]) -> tuple[bytes, _ImageFeatures]:
-        """The image's kept features (made on first sight; least recently used ones are dropped)."""
-        key = self.image_key(image) + self.config.color.encode()
+    def _features(self, view: View) -> tuple[bytes, _ImageFeatures]:
+        """The view's kept features (made on first sight; least recently used ones are dropped)."""
+        image = view.image
+        key = view.content_key() + self.config.color.encode()
         with self._lock:
             feats = self._images.get(key)
             if feats is not None:
@@ -567,8 +566,8 @@ class ClassicalMatcher(CachedFeatures):
         q_int = np.round(px).astype(np.int64)
         tw = target.image.shape[1]
         radius = cfg.search_radius_fraction * tw if same_camera else np.inf
-        s_key, s = self._features(source.image)
-        t_key, t = self._features(target.image)
+        s_key, s = self._features(source)
+        t_key, t = self._features(target)
         mask = None
         if cfg.use_change_mask and same_camera:
             assert s.smoothed is not None and t.smoothed is not None

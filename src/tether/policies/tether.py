@@ -53,6 +53,7 @@ class TetherPolicy:
         if len(self.config.cameras) != 2:
             raise TetherError(f"the policy triangulates from two cameras, got {self.config.cameras}")
         self._demo_cross: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+        self._demo_views: dict[tuple[int, str], View] = {}
         if feature_cache is not None:
             for m in (matcher, cross_view_matcher):
                 attach = getattr(m, "attach_cache", None)  # the oracle has no features to keep
@@ -66,8 +67,13 @@ class TetherPolicy:
                    if m is not None)
 
     def _demo_view(self, d: DemoSummary, cam: str) -> View:
-        # demo images recur at every decision: worth keeping their features on disk
-        return View(d.images[cam], cam, d.calibration[cam], d.origin("first"), persistent=True)
+        # demo images recur at every decision: worth keeping their features on disk, and one View
+        # per demo image, so that its content key is computed once, not at every decision
+        view = self._demo_views.get((id(d), cam))
+        if view is None or view.image is not d.images[cam]:
+            view = View(d.images[cam], cam, d.calibration[cam], d.origin("first"), persistent=True)
+            self._demo_views[(id(d), cam)] = view
+        return view
 
     def views(self, observation: Observation) -> dict[str, View]:
         """The policy's two camera views of an observation (a clear error when one is missing)."""
