@@ -6,26 +6,37 @@ from pathlib import Path
 from tether.play.stats import wilson
 
 here = Path(__file__).parent
-SEEDS = [f"pineapple-table-bowl-dp-play-30k-seed{s}.json" for s in (0, 1, 2)]
+PTB, BTS = "pineapple-table-bowl", "bowl-table-shelf"
+
+
+def seeds(task: str, row: str, which: tuple[int, ...] = (0, 1, 2)) -> list[str]:
+    return [f"{task}-{row}-seed{s}.json" for s in which]
+
+
+# (task, row, files, colour): each row pools its files' trials
+ROWS = [
+    (PTB, "dp-play, 30000 steps (seeds 0, 1, 2)", seeds(PTB, "dp-play-30k"), "C0"),
+    (PTB, "dp-play, 30000 steps (seed 0)", seeds(PTB, "dp-play-30k", (0,)), "C0"),
+    (PTB, "dp-demos78, 30000 steps (seed 0)", seeds(PTB, "dp-demos78-30k", (0,)), "C1"),
+    (PTB, "dp-play, 12000 steps (seed 0)", [f"{PTB}-dp-play-12k.json"], "C0"),
+    (PTB, "dp-demos78, 12000 steps (seed 0)", [f"{PTB}-dp-demos78-12k.json"], "C1"),
+    (PTB, "dp-demos10, 12000 steps (seed 0)", [f"{PTB}-dp-demos10-12k.json"], "C2"),
+    (PTB, "tether, 10 demos (seed 0)", [f"{PTB}-tether-seed0.json"], "C7"),
+]
+
 rows = []
-for name, files in {
-    "dp-play, 30000 steps (seeds 0, 1, 2)": SEEDS,
-    "dp-play, 30000 steps (seed 0)": ["pineapple-table-bowl-dp-play-30k-seed0.json"],
-    "dp-play, 12000 steps (seed 0)": ["pineapple-table-bowl-dp-play-12k.json"],
-    "dp-demos78, 12000 steps (seed 0)": ["pineapple-table-bowl-dp-demos78-12k.json"],
-    "dp-demos10, 12000 steps (seed 0)": ["pineapple-table-bowl-dp-demos10-12k.json"],
-    "tether, 10 demos (seed 0)": ["pineapple-table-bowl-tether-seed0.json"],
-}.items():
+for task, name, files, colour in ROWS:
     logs = [json.loads((here / "trials" / f).read_text()) for f in files]
     per_seed = [sum(int(r["success"]) for r in d["results"]) for d in logs]
     k, n = sum(per_seed), sum(len(d["results"]) for d in logs)
     lo, hi = wilson(k, n)
-    rows.append({"row": name, "successes": k, "trials": n, "success_rate": k / n, "ci95": [lo, hi],
-                 "per_seed": per_seed, "files": files})
-(here / "pooled.json").write_text(json.dumps({"task": "pineapple-table-bowl", "rows": rows}, indent=2) + "\n")
-print("| row | successes | rate | 95 % CI | per seed |\n|---|---|---|---|---|")
+    rows.append({"task": task, "row": name, "successes": k, "trials": n, "success_rate": k / n,
+                 "ci95": [lo, hi], "per_seed": per_seed, "files": files, "colour": colour})
+tasks = list(dict.fromkeys(r["task"] for r in rows))
+(here / "pooled.json").write_text(json.dumps({"tasks": tasks, "rows": rows}, indent=2) + "\n")
+print("| task | row | successes | rate | 95 % CI | per seed |\n|---|---|---|---|---|---|")
 for r in rows:
-    print(f"| {r['row']} | {r['successes']}/{r['trials']} | {r['success_rate']:.2f} | "
+    print(f"| {r['task']} | {r['row']} | {r['successes']}/{r['trials']} | {r['success_rate']:.2f} | "
           f"{r['ci95'][0]:.2f}-{r['ci95'][1]:.2f} | {r['per_seed']} |")
 
 import matplotlib  # noqa: E402
@@ -33,15 +44,19 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-fig, ax = plt.subplots(figsize=(7.5, 3.6))
-rates = [r["success_rate"] for r in rows]
-err = [[r["success_rate"] - r["ci95"][0] for r in rows], [r["ci95"][1] - r["success_rate"] for r in rows]]
-ax.barh(range(len(rows)), rates, xerr=err, color=["C0", "C0", "C0", "C1", "C2", "C7"], capsize=3)
-ax.set_yticks(range(len(rows)), [f"{r['row']}  {r['successes']}/{r['trials']}" for r in rows], fontsize=8)
-ax.axvline(0.8, color="k", ls="--", lw=0.8)
-ax.text(0.805, -0.6, "target 0.8", fontsize=7)
-ax.set_xlim(0, 1.02)
-ax.invert_yaxis()
-ax.set_xlabel("success on pineapple-table-bowl (95 % Wilson interval)")
+fig, axes = plt.subplots(len(tasks), 1, figsize=(7.5, 1.0 + 0.45 * len(rows)), squeeze=False,
+                         gridspec_kw={"height_ratios": [sum(r["task"] == t for r in rows) for t in tasks]})
+for ax, task in zip(axes[:, 0], tasks):
+    mine = [r for r in rows if r["task"] == task]
+    rates = [r["success_rate"] for r in mine]
+    err = [[r["success_rate"] - r["ci95"][0] for r in mine], [r["ci95"][1] - r["success_rate"] for r in mine]]
+    ax.barh(range(len(mine)), rates, xerr=err, color=[r["colour"] for r in mine], capsize=3)
+    ax.set_yticks(range(len(mine)), [f"{r['row']}  {r['successes']}/{r['trials']}" for r in mine], fontsize=8)
+    ax.axvline(0.8, color="k", ls="--", lw=0.8)
+    ax.text(0.805, -0.6, "target 0.8", fontsize=7)
+    ax.set_xlim(0, 1.02)
+    ax.invert_yaxis()
+    ax.set_title(task, fontsize=9)
+axes[-1, 0].set_xlabel("success (95 % Wilson interval)")
 fig.tight_layout()
 fig.savefig(here / "pooled.png", dpi=120)
