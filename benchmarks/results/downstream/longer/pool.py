@@ -17,8 +17,10 @@ def seeds(task: str, row: str, which: tuple[int, ...] = (0, 1, 2)) -> list[str]:
 ROWS = [
     (PTB, "dp-play, 30000 steps (seeds 0, 1, 2)", seeds(PTB, "dp-play-30k"), "C0"),
     (PTB, "dp-play, 30000 steps (seed 0)", seeds(PTB, "dp-play-30k", (0,)), "C0"),
+    (PTB, "dp-demos78, 30000 steps (seeds 0, 1, 2)", seeds(PTB, "dp-demos78-30k"), "C1"),
     (PTB, "dp-demos78, 30000 steps (seed 0)", seeds(PTB, "dp-demos78-30k", (0,)), "C1"),
     (PTB, "dp-play, 12000 steps (seed 0)", [f"{PTB}-dp-play-12k.json"], "C0"),
+    (PTB, "dp-play + wrist camera, 12000 steps (seed 0)", [f"{PTB}-dp-play-wrist-12k-seed0.json"], "C4"),
     (PTB, "dp-demos78, 12000 steps (seed 0)", [f"{PTB}-dp-demos78-12k.json"], "C1"),
     (PTB, "dp-demos10, 12000 steps (seed 0)", [f"{PTB}-dp-demos10-12k.json"], "C2"),
     (PTB, "tether, 10 demos (seed 0)", [f"{PTB}-tether-seed0.json"], "C7"),
