@@ -24,6 +24,8 @@ ROWS = [
     (PTB, "dp-demos78, 12000 steps (seed 0)", [f"{PTB}-dp-demos78-12k.json"], "C1"),
     (PTB, "dp-demos10, 12000 steps (seed 0)", [f"{PTB}-dp-demos10-12k.json"], "C2"),
     (PTB, "tether, 10 demos (seed 0)", [f"{PTB}-tether-seed0.json"], "C7"),
+    (BTS, "dp-play, 30000 steps (seeds 0, 1, 2)", seeds(BTS, "dp-play-30k"), "C0"),
+    (BTS, "dp-play, 30000 steps (seed 0)", seeds(BTS, "dp-play-30k", (0,)), "C0"),
 ]
 
 rows = []
