@@ -26,6 +26,7 @@ ROWS = [
     (PTB, "tether, 10 demos (seed 0)", [f"{PTB}-tether-seed0.json"], "C7"),
     (BTS, "dp-play, 30000 steps (seeds 0, 1, 2)", seeds(BTS, "dp-play-30k"), "C0"),
     (BTS, "dp-play, 30000 steps (seed 0)", seeds(BTS, "dp-play-30k", (0,)), "C0"),
+    (BTS, "tether, 10 demos (seed 0)", [f"{BTS}-tether-seed0.json"], "C7"),
 ]
 
 rows = []
