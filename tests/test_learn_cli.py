@@ -35,6 +35,18 @@ def test_bad_selection_exits_with_a_named_error(tmp_path):
     assert r.exit_code == 2 and "no successful episodes of task 'pineapple-table-bowl'" in r.output
 
 
+def test_train_takes_the_frozen_block(tmp_path):
+    data = make_dataset(tmp_path / "ds", episodes=2, extra=False, task=TASK)
+    out = tmp_path / "ckpt"
+    r = CliRunner().invoke(app, ["learn", "train", "--data", str(data), "--task", TASK, "--out", str(out),
+                                 "--steps", "1", "--batch-size", "4", "--block", "2", "--head", "flatten"])
+    assert r.exit_code == 0, r.output
+    assert json.loads((out / "config.json").read_text())["policy"]["encoder"]["block"] == 2
+    r = CliRunner().invoke(app, ["learn", "train", "--data", str(data), "--task", TASK, "--out",
+                                 str(tmp_path / "bad"), "--block", "16"])
+    assert r.exit_code == 2 and "encoder.block must lie in 0..15" in r.output
+
+
 def test_bad_inference_setting_exits_with_a_named_error(tmp_path):
     r = CliRunner().invoke(app, ["learn", "eval", "--ckpt", str(tmp_path), "--task", TASK, "--trials", "1",
                                  "--inference-steps", "0"])

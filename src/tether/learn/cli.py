@@ -67,6 +67,8 @@ def train_cmd(
                                       f"{', '.join(HEADS)}.")] = EncoderConfig().head,
     image_size: Annotated[str, typer.Option("--image-size", help="HxW frames are resized to.")]
         = "x".join(map(str, _D.image_size)),
+    block: Annotated[int, typer.Option("--block", help="efficientnet-lite0: the last frozen block (2: 24 "
+                                       "channels at stride 4; 4: 40 at stride 8).")] = EncoderConfig().block,
     batch_size: Annotated[int, typer.Option("--batch-size")] = _T.batch_size,
     seed: Annotated[int, typer.Option("--seed")] = _T.seed,
     max_episodes: Annotated[int | None, typer.Option("--max-episodes",
@@ -93,7 +95,7 @@ def train_cmd(
         pcfg = PolicyConfig(task, replace(_D, cameras=tuple(c for c in cameras.split(",") if c),
                                           max_episodes=max_episodes, success_only=not include_failures,
                                           image_size=(h, w)),
-                            EncoderConfig(name=encoder, head=head))
+                            EncoderConfig(name=encoder, head=head, block=block))
         tcfg = replace(_T, steps=steps, batch_size=batch_size, seed=seed, threads=threads,
                        checkpoint_every=checkpoint_every, device=device)
         res = train(data, out, pcfg, tcfg, console=console, until_step=until_step)
