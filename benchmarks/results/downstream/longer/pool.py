@@ -51,7 +51,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 fig, axes = plt.subplots(len(tasks), 1, figsize=(7.5, 1.0 + 0.45 * len(rows)), squeeze=False,
                          gridspec_kw={"height_ratios": [sum(r["task"] == t for r in rows) for t in tasks]})
-for ax, task in zip(axes[:, 0], tasks):
+for ax, task in zip(axes[:, 0], tasks, strict=True):
     mine = [r for r in rows if r["task"] == task]
     rates = [r["success_rate"] for r in mine]
     err = [[r["success_rate"] - r["ci95"][0] for r in mine], [r["ci95"][1] - r["success_rate"] for r in mine]]
