@@ -51,13 +51,15 @@ EQUAL_DEFAULT = {"pineapple-table-bowl": 79, "bowl-table-shelf": 84}
 
 
 def successes_in(roots: list[Path], task: str, first: int | None = None) -> int:
-    """Successful episodes of ``task``; with ``first``, only among each dataset's first ``first``
-    committed episodes (for a play run: what ``tether play --train-every`` would have trained on
-    after that many attempts)."""
-    n = 0
+    """Successful episodes of ``task``; with ``first``, only among the first ``first`` committed
+    episodes of the datasets taken one after another (for play runs: what ``tether play
+    --train-every`` would have trained on after that many attempts, the runs played in order)."""
+    n, left = 0, first
     for root in roots:
         metas = sorted(EpisodeDataset.open(root).episodes_meta(), key=lambda m: int(m["index"]))
-        n += sum(m["task"] == task and bool(m["success"]) for m in metas[:first])
+        n += sum(m["task"] == task and bool(m["success"]) for m in metas[:left])
+        if left is not None:
+            left = max(0, left - len(metas))
     return n
 
 
@@ -192,7 +194,9 @@ def main() -> None:
     ap.add_argument("--demos-root", type=Path, default=Path("runs/demos"),
                     help="<root>/<task> holds that task's scripted demos (tether demos record); more "
                          "recordings of it in <root>/<task>+<anything> follow them, in name order")
-    ap.add_argument("--play", type=Path, default=None, help="a play run's dataset (runs/play/play)")
+    ap.add_argument("--play", type=Path, action="append", default=[],
+                    help="a play run's dataset (runs/play/play); repeat for several runs, which then "
+                         "count as one play run of their summed attempts, in the order given")
     ap.add_argument("--work", type=Path, default=Path("runs/downstream"))
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/downstream"))
     ap.add_argument("--tasks", default=",".join(TASKS))
@@ -231,7 +235,7 @@ def main() -> None:
     pending: list[dict[str, Any]] = []
     for task in tasks:
         all_demos = demo_sets(args.demos_root, task)
-        n_equal = successes_in([args.play], task) if args.play else equal[task]
+        n_equal = successes_in(args.play, task) if args.play else equal[task]
         plan: list[tuple[str, str, list[Path], int | None, int, int | None]] = []
         if "dp-demos10" in wanted:
             plan.append(("dp-demos10", encoders[0], all_demos[:1], 10, args.steps, args.stop_at))
@@ -240,10 +244,10 @@ def main() -> None:
         if "dp-demosN-compare" in wanted and task == args.compare_task:
             plan += [(f"dp-demos{n_equal}-{enc}", enc, all_demos, n_equal, args.compare_steps or args.steps,
                       args.compare_stop_at) for enc in encoders[1:]]
-        if "dp-play" in wanted and args.play is not None:
-            plan.append(("dp-play", encoders[0], [args.play], None, args.steps, args.stop_at))
-        if "dp-play-curve" in wanted and args.play is not None:
-            plan += [(f"dp-play@{k}", encoders[0], [args.play], successes_in([args.play], task, k),
+        if "dp-play" in wanted and args.play:
+            plan.append(("dp-play", encoders[0], args.play, None, args.steps, args.stop_at))
+        if "dp-play-curve" in wanted and args.play:
+            plan += [(f"dp-play@{k}", encoders[0], args.play, successes_in(args.play, task, k),
                       args.steps, args.stop_at) for k in args.curve_at]
         tether_log = args.work / "logs" / f"{task}-tether.json"
         if "tether" in wanted and args.collect and not tether_log.is_file():
@@ -256,7 +260,8 @@ def main() -> None:
                          "success_rate": r["success_rate"], "ci95": wilson(r["successes"], r["trials"]),
                          "train_cpu_s": 0.0})
         for name, enc, data, n, steps, stop_at in plan:
-            head = "" if args.head == EncoderConfig().head else f"-{args.head}"
+            # names as when keypoints was the default head, so earlier work folders still resume
+            head = "" if args.head == "keypoints" else f"-{args.head}"
             ckpt = args.work / task / ((name if name.endswith(enc) else f"{name}-{enc}") + head)
             log = args.work / "logs" / f"{task}-{name}{head}.json"
             if args.collect and not log.is_file():
@@ -294,8 +299,10 @@ def main() -> None:
     # retrained after the run (rows dp-play@K) with this benchmark's budget
     from tether.learn.schedule import curve as play_curve
 
-    curve = play_curve(args.play.parent) if args.play else []
-    attempts_total = len(EpisodeDataset.open(args.play).episodes_meta()) if args.play else 0
+    curve, attempts_total = [], 0
+    for run in args.play:  # a later run's retrainings come after all of the earlier runs' attempts
+        curve += [{**c, "attempts": c["attempts"] + attempts_total} for c in play_curve(run.parent)]
+        attempts_total += len(EpisodeDataset.open(run).episodes_meta())
     for r in rows:
         name = r["row"]
         if name == "dp-play" or name.startswith("dp-play@"):
@@ -307,7 +314,7 @@ def main() -> None:
     out = {"cache_cpu_s_per_frame": per_frame,
            "schedule_steps": args.steps, "stop_at": args.stop_at, "trials": args.trials, "seed": args.seed,
            "tasks": tasks, "rows": rows, "not_evaluated": pending,
-           "play": str(args.play) if args.play else None, "curve": curve,
+           "play": [str(p) for p in args.play], "curve": curve,
            "load_average_end": os.getloadavg()[0]}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "downstream.json").write_text(json.dumps(out, indent=2) + "\n")

@@ -37,3 +37,10 @@ def test_bad_values_are_named(make, match):
 
 def test_train_config_from_dict():
     assert from_dict(TrainConfig, {"steps": 5}).steps == 5
+
+
+def test_checkpoints_saved_before_the_head_setting_load_as_keypoints():
+    d = PolicyConfig("t").to_dict()
+    assert d["encoder"]["head"] == "flatten"  # today's default
+    del d["encoder"]["head"]
+    assert PolicyConfig.from_dict(d).encoder.head == "keypoints"

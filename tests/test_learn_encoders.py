@@ -34,7 +34,8 @@ def test_cnn_head_shapes_and_crops():
 
 
 def test_frozen_encoder_stores_maps_and_trains_only_its_head():
-    enc = make_encoder(EncoderConfig(name="efficientnet-lite0", keypoints=4, features=12), (48, 64))
+    cfg = EncoderConfig(name="efficientnet-lite0", head="keypoints", keypoints=4, features=12)
+    enc = make_encoder(cfg, (48, 64))
     items = enc.precompute(np.zeros((3, 480, 640, 3), np.uint8))
     assert items.shape == (3, 40, 6, 8) and items.dtype == np.float16 and enc.item_shape == (40, 6, 8)
     assert enc.head(torch.from_numpy(items).float()).shape == (3, 12)

@@ -14,6 +14,7 @@ from rich.table import Table
 
 from tether import cli_robot as robot_cli
 from tether.errors import TetherError
+from tether.learn.config import TrainConfig
 from tether.play.config import defaults as play_defaults
 
 app = typer.Typer(no_args_is_help=True, help="tether: few-demo trajectory warping and play.")
@@ -330,7 +331,9 @@ def play_cmd(
     train_every: Annotated[int | None, typer.Option(
         "--train-every", help="Every N attempts retrain a Diffusion Policy per task on the successes so "
         "far, in the background (curve in the report).")] = None,
-    train_steps: Annotated[int, typer.Option("--train-steps", help="Optimiser steps per retraining.")] = 2500,
+    train_steps: Annotated[int, typer.Option("--train-steps", help="Optimiser steps per retraining "
+                                             "(~75 CPU-min per task on one core at the default).")
+                           ] = TrainConfig().steps,
     world: Annotated[str, typer.Option("--world", help="sim or franka (a real cell; --config is then "
                                        "its cell file)")] = "sim",
     config: robot_cli.WorldConfigOpt = None,

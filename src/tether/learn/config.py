@@ -65,8 +65,10 @@ class EncoderConfig:
     block: int = 4
     # what the trainable head makes of a frozen map: "keypoints" (spatial-softmax keypoints and the
     # mean feature) or "flatten" (a 1x1 convolution to ``flat_channels``, then a linear layer over
-    # every position: where things are stays in the weights, not in a softmax)
-    head: str = "keypoints"
+    # every position: where things are stays in the weights, not in a softmax). "flatten" is the
+    # default because it is the one that locates a 4-px pineapple (ridge probe 13 mm against 45)
+    # and the only one with closed-loop successes (benchmarks/results/downstream/)
+    head: str = "flatten"
     flat_channels: int = 8
 
     def __post_init__(self) -> None:
@@ -141,7 +143,9 @@ class InferenceConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    steps: int = 2500  # ~8 CPU-min on these 2 cores at the defaults; a GPU affords 10-50x more
+    # ~75-90 CPU-min on one of these cores; 2500 (the old default) gave 0/20, 12000 0.20 and 30000
+    # 0.68 on pineapple-table-bowl (benchmarks/results/downstream/)
+    steps: int = 30000
     batch_size: int = 64
     lr: float = 3e-4
     weight_decay: float = 1e-6
@@ -175,6 +179,10 @@ class PolicyConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> PolicyConfig:
+        enc = d.get("encoder")
+        if isinstance(enc, dict) and "head" not in enc:
+            # saved before the head was a setting: those checkpoints all had the keypoints head
+            d = {**d, "encoder": {**enc, "head": "keypoints"}}
         return from_dict(cls, d)
 
 

@@ -20,13 +20,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from tether.learn.config import TrainConfig
+
 RESULT = "result.json"
 
 
 @dataclass(frozen=True)
 class TrainEvery:
     every: int  # committed attempts between retrainings
-    steps: int = 2500  # optimiser steps per retraining
+    steps: int = TrainConfig.steps  # optimiser steps per retraining (``tether learn train``'s default)
     trials: int = 20  # closed-loop evaluation trials per checkpoint
     seed: int = 0  # evaluation seed (its trial scenes are disjoint from the data's)
     min_successes: int = 5  # a task needs this many successes before its first retraining
