@@ -15,6 +15,8 @@ def seeds(task: str, row: str, which: tuple[int, ...] = (0, 1, 2)) -> list[str]:
 
 # (task, row, files, colour): each row pools its files' trials
 ROWS = [
+    (PTB, "dp-play, both play runs (1000 attempts), 30000 steps (seeds 0, 1, 2)",
+     seeds(PTB, "dp-play2runs-30k"), "C9"),
     (PTB, "dp-play, 30000 steps (seeds 0, 1, 2)", seeds(PTB, "dp-play-30k"), "C0"),
     (PTB, "dp-play, 30000 steps (seed 0)", seeds(PTB, "dp-play-30k", (0,)), "C0"),
     (PTB, "dp-demos78, 30000 steps (seeds 0, 1, 2)", seeds(PTB, "dp-demos78-30k"), "C1"),
@@ -28,10 +30,16 @@ ROWS = [
     (PTB, "dp-demos78, 12000 steps (seed 0)", [f"{PTB}-dp-demos78-12k.json"], "C1"),
     (PTB, "dp-demos10, 12000 steps (seed 0)", [f"{PTB}-dp-demos10-12k.json"], "C2"),
     (PTB, "tether, 10 demos (seed 0)", [f"{PTB}-tether-seed0.json"], "C7"),
+    (BTS, "dp-play, both play runs (1000 attempts), 30000 steps (seeds 0, 1, 2)",
+     seeds(BTS, "dp-play2runs-30k"), "C9"),
     (BTS, "dp-play, 30000 steps (seeds 0, 1, 2)", seeds(BTS, "dp-play-30k"), "C0"),
     (BTS, "dp-play, 30000 steps (seed 0)", seeds(BTS, "dp-play-30k", (0,)), "C0"),
     (BTS, "tether, 10 demos (seed 0)", [f"{BTS}-tether-seed0.json"], "C7"),
 ]
+
+# success against play attempts at this budget (30000 steps): the seed-1 play run alone (500
+# attempts), then both runs (1000); the retrainings ``tether play --train-every 500`` would make
+CURVE = {task: [(500, "dp-play-30k"), (1000, "dp-play2runs-30k")] for task in (PTB, BTS)}
 
 rows = []
 for task, name, files, colour in ROWS:
@@ -69,3 +77,31 @@ for ax, task in zip(axes[:, 0], tasks, strict=True):
 axes[-1, 0].set_xlabel("success (95 % Wilson interval)")
 fig.tight_layout()
 fig.savefig(here / "pooled.png", dpi=120)
+
+fig, ax = plt.subplots(figsize=(5.5, 3.2))
+curve = {}
+for (task, points), colour in zip(CURVE.items(), ("C0", "C1"), strict=True):
+    pts = []
+    for attempts, row in points:
+        per = [json.loads((here / "trials" / f).read_text())["results"] for f in seeds(task, row)]
+        k, n = sum(int(r["success"]) for rs in per for r in rs), sum(len(rs) for rs in per)
+        lo, hi = wilson(k, n)
+        pts.append({"attempts": attempts, "successes": k, "trials": n, "success_rate": k / n,
+                    "ci95": [lo, hi]})
+    curve[task] = pts
+    x = [p["attempts"] for p in pts]
+    y = [p["success_rate"] for p in pts]
+    ax.errorbar(x, y, yerr=[[p["success_rate"] - p["ci95"][0] for p in pts],
+                            [p["ci95"][1] - p["success_rate"] for p in pts]],
+                marker="o", capsize=3, color=colour, label=task)
+ax.axhline(0.8, color="k", ls="--", lw=0.8)
+ax.set_xlabel("play attempts whose successes trained the DP")
+ax.set_ylabel("success (60 trials, 95 % CI)")
+ax.set_ylim(0, 1.02)
+ax.set_xticks([500, 1000])
+ax.legend(fontsize=8)
+fig.tight_layout()
+fig.savefig(here / "curve.png", dpi=120)
+pooled = json.loads((here / "pooled.json").read_text())
+(here / "pooled.json").write_text(json.dumps({**pooled, "curve": curve}, indent=2) + "\n")
+print(json.dumps(curve))
