@@ -14,7 +14,11 @@ def seeds(task: str, row: str, which: tuple[int, ...] = (0, 1, 2)) -> list[str]:
 
 
 # (task, row, files, colour): each row pools its files' trials
+S5 = (0, 1, 2, 3, 4)  # the play rows also have eval seeds 3 and 4 (ninth session, extra_seeds.sh)
 ROWS = [
+    (PTB, "dp-play, both play runs (1000 attempts), 30000 steps (seeds 0-4)",
+     seeds(PTB, "dp-play2runs-30k", S5), "C9"),
+    (PTB, "dp-play, 30000 steps (seeds 0-4)", seeds(PTB, "dp-play-30k", S5), "C0"),
     (PTB, "dp-play, both play runs (1000 attempts), 30000 steps (seeds 0, 1, 2)",
      seeds(PTB, "dp-play2runs-30k"), "C9"),
     (PTB, "dp-play, 30000 steps (seeds 0, 1, 2)", seeds(PTB, "dp-play-30k"), "C0"),
@@ -30,6 +34,9 @@ ROWS = [
     (PTB, "dp-demos78, 12000 steps (seed 0)", [f"{PTB}-dp-demos78-12k.json"], "C1"),
     (PTB, "dp-demos10, 12000 steps (seed 0)", [f"{PTB}-dp-demos10-12k.json"], "C2"),
     (PTB, "tether, 10 demos (seed 0)", [f"{PTB}-tether-seed0.json"], "C7"),
+    (BTS, "dp-play, both play runs (1000 attempts), 30000 steps (seeds 0-4)",
+     seeds(BTS, "dp-play2runs-30k", S5), "C9"),
+    (BTS, "dp-play, 30000 steps (seeds 0-4)", seeds(BTS, "dp-play-30k", S5), "C0"),
     (BTS, "dp-play, both play runs (1000 attempts), 30000 steps (seeds 0, 1, 2)",
      seeds(BTS, "dp-play2runs-30k"), "C9"),
     (BTS, "dp-play, 30000 steps (seeds 0, 1, 2)", seeds(BTS, "dp-play-30k"), "C0"),
@@ -83,7 +90,7 @@ curve = {}
 for (task, points), colour in zip(CURVE.items(), ("C0", "C1"), strict=True):
     pts = []
     for attempts, row in points:
-        per = [json.loads((here / "trials" / f).read_text())["results"] for f in seeds(task, row)]
+        per = [json.loads((here / "trials" / f).read_text())["results"] for f in seeds(task, row, S5)]
         k, n = sum(int(r["success"]) for rs in per for r in rs), sum(len(rs) for rs in per)
         lo, hi = wilson(k, n)
         pts.append({"attempts": attempts, "successes": k, "trials": n, "success_rate": k / n,
@@ -96,7 +103,7 @@ for (task, points), colour in zip(CURVE.items(), ("C0", "C1"), strict=True):
                 marker="o", capsize=3, color=colour, label=task)
 ax.axhline(0.8, color="k", ls="--", lw=0.8)
 ax.set_xlabel("play attempts whose successes trained the DP")
-ax.set_ylabel("success (60 trials, 95 % CI)")
+ax.set_ylabel("success (100 trials, 95 % CI)")
 ax.set_ylim(0, 1.02)
 ax.set_xticks([500, 1000])
 ax.legend(fontsize=8)
