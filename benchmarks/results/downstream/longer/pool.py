@@ -57,7 +57,12 @@ for task, name, files, colour in ROWS:
     rows.append({"task": task, "row": name, "successes": k, "trials": n, "success_rate": k / n,
                  "ci95": [lo, hi], "per_seed": per_seed, "files": files, "colour": colour})
 tasks = list(dict.fromkeys(r["task"] for r in rows))
-(here / "pooled.json").write_text(json.dumps({"tasks": tasks, "rows": rows}, indent=2) + "\n")
+# each curve point is the pooled row of the same files (seeds 0-4)
+curve = {task: [{"attempts": attempts, **{k: r[k] for k in ("successes", "trials", "success_rate", "ci95")}}
+                for attempts, row in points
+                for r in rows if r["task"] == task and r["files"] == seeds(task, row, S5)]
+         for task, points in CURVE.items()}
+(here / "pooled.json").write_text(json.dumps({"tasks": tasks, "rows": rows, "curve": curve}, indent=2) + "\n")
 print("| task | row | successes | rate | 95 % CI | per seed |\n|---|---|---|---|---|---|")
 for r in rows:
     print(f"| {r['task']} | {r['row']} | {r['successes']}/{r['trials']} | {r['success_rate']:.2f} | "
@@ -86,16 +91,7 @@ fig.tight_layout()
 fig.savefig(here / "pooled.png", dpi=120)
 
 fig, ax = plt.subplots(figsize=(5.5, 3.2))
-curve = {}
-for (task, points), colour in zip(CURVE.items(), ("C0", "C1"), strict=True):
-    pts = []
-    for attempts, row in points:
-        per = [json.loads((here / "trials" / f).read_text())["results"] for f in seeds(task, row, S5)]
-        k, n = sum(int(r["success"]) for rs in per for r in rs), sum(len(rs) for rs in per)
-        lo, hi = wilson(k, n)
-        pts.append({"attempts": attempts, "successes": k, "trials": n, "success_rate": k / n,
-                    "ci95": [lo, hi]})
-    curve[task] = pts
+for (task, pts), colour in zip(curve.items(), ("C0", "C1"), strict=True):
     x = [p["attempts"] for p in pts]
     y = [p["success_rate"] for p in pts]
     ax.errorbar(x, y, yerr=[[p["success_rate"] - p["ci95"][0] for p in pts],
@@ -109,6 +105,4 @@ ax.set_xticks([500, 1000])
 ax.legend(fontsize=8)
 fig.tight_layout()
 fig.savefig(here / "curve.png", dpi=120)
-pooled = json.loads((here / "pooled.json").read_text())
-(here / "pooled.json").write_text(json.dumps({**pooled, "curve": curve}, indent=2) + "\n")
 print(json.dumps(curve))
