@@ -87,6 +87,18 @@ def train_row(data: list[Path], ckpt: Path, task: str, encoder: str, episodes: i
     return {**res.to_dict(), "cache_cpu_s": spent}
 
 
+def trained_row(ckpt: Path) -> dict[str, Any] | None:
+    """What ``train_row`` returns, read from a checkpoint without training (None: nothing there)."""
+    prog_path = ckpt / "progress.json"
+    if not prog_path.is_file():
+        return None
+    prog = json.loads(prog_path.read_text())
+    acc = ckpt / "cache_cpu.json"
+    cache = json.loads(acc.read_text())["cache_cpu_s"] if acc.is_file() else 0.0
+    return {"steps": int(prog["step"]), "episodes": int(prog["episodes"]), "frames": int(prog["frames"]),
+            "final_loss": float(prog["loss"]), "cpu_s": float(prog["cpu_s"]), "cache_cpu_s": cache}
+
+
 def eval_row(ckpt: Path, task: str, trials: int, seed: int, log: Path) -> dict[str, Any]:
     from tether.sim.learn_eval import evaluate_checkpoint, write_log
 
@@ -264,21 +276,24 @@ def main() -> None:
             head = "" if args.head == "keypoints" else f"-{args.head}"
             ckpt = args.work / task / ((name if name.endswith(enc) else f"{name}-{enc}") + head)
             log = args.work / "logs" / f"{task}-{name}{head}.json"
-            if args.collect and not log.is_file():
-                prog = ckpt / "progress.json"
-                p = json.loads(prog.read_text()) if prog.is_file() else {}
-                pending.append({"task": task, "row": name, "encoder": enc, "steps_reached": p.get("step", 0),
-                                "budget": stop_at or steps, "cpu_s": p.get("cpu_s", 0.0),
-                                "loss": p.get("loss")})
-                continue
-            have = successes_in(data, task)
-            if n is not None and have < n:
-                print(f"[{task}] {name}: {data} has {have} successful episodes, {n} wanted: skipped",
-                      flush=True)
-                continue
-            print(f"[{task}] {name}: train {enc} on {n or have} episodes of {data}", flush=True)
-            tr = train_row(data, ckpt, task, enc, n, steps, stop_at, args.threads, args.head)
-            print(f"[{task}] {name}: evaluate {args.trials} trials", flush=True)
+            if args.collect:  # read what is there; never train (other --play data must not matter)
+                tr = trained_row(ckpt)
+                if tr is None or not log.is_file():
+                    pending.append({"task": task, "row": name, "encoder": enc,
+                                    "steps_reached": tr["steps"] if tr else 0, "budget": stop_at or steps,
+                                    "cpu_s": tr["cpu_s"] if tr else 0.0,
+                                    "loss": tr["final_loss"] if tr else None})
+                    continue
+            else:
+                have = successes_in(data, task)
+                if n is not None and have < n:
+                    print(f"[{task}] {name}: {data} has {have} successful episodes, {n} wanted: skipped",
+                          flush=True)
+                    continue
+                print(f"[{task}] {name}: train {enc} on {n or have} episodes of {data}", flush=True)
+                tr = train_row(data, ckpt, task, enc, n, steps, stop_at, args.threads, args.head)
+            if not args.collect:
+                print(f"[{task}] {name}: evaluate {args.trials} trials", flush=True)
             ev = eval_row(ckpt, task, args.trials, args.seed, log)
             if enc not in per_frame:
                 per_frame[enc] = cache_cost(data[0], enc)

@@ -112,3 +112,37 @@ def test_until_step_pauses_a_run_that_resumes_to_the_same_weights(data, tmp_path
     assert whole.steps == rest.steps == 20 and rest.resumed_from == 12
     a, b = ck.load_weights(tmp_path / "whole" / ck.WEIGHTS), ck.load_weights(tmp_path / "part" / ck.WEIGHTS)
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_init_warm_starts_from_a_finished_checkpoint(data, tmp_path):
+    cfg = tiny_config()
+    first = tmp_path / "first"
+    train([data], first, cfg, tiny_train(steps=20), show_progress=False)
+    # zero steps of a warm start would be the init itself: one step moves it only a little
+    warm = train([data], tmp_path / "warm", cfg, tiny_train(steps=1, lr=1e-9), show_progress=False,
+                 init=first)
+    a, b = ck.load_weights(first / ck.WEIGHTS), ck.load_weights(tmp_path / "warm" / ck.WEIGHTS)
+    train([data], tmp_path / "cold", cfg, tiny_train(steps=1, lr=1e-9), show_progress=False)
+    cold = ck.load_weights(tmp_path / "cold" / ck.WEIGHTS)
+    name = next(k for k in a if a[k].dtype.is_floating_point and a[k].numel() > 100)
+    assert torch.allclose(a[name], b[name], atol=1e-6) and not torch.allclose(a[name], cold[name], atol=1e-3)
+    assert warm.resumed_from == 0 and warm.steps == 1
+    meta = json.loads((tmp_path / "warm" / ck.CONFIG).read_text())
+    assert meta["init"]["checkpoint"] == str(first.resolve()) and meta["init"]["steps"] == 20
+    assert (tmp_path / "warm" / ck.STATS).read_text() == (first / ck.STATS).read_text()
+    # resuming the warm run needs the same init; a cold resume of it is refused
+    with pytest.raises(LearnError, match="init"):
+        train([data], tmp_path / "warm", cfg, tiny_train(steps=1, lr=1e-9), show_progress=False)
+
+
+def test_init_must_be_finished_and_of_the_same_config(data, tmp_path):
+    cfg = tiny_config()
+    part = tmp_path / "part"
+    train([data], part, cfg, tiny_train(steps=20), show_progress=False, until_step=10)
+    with pytest.raises(LearnError, match="has not finished"):
+        train([data], tmp_path / "a", cfg, tiny_train(steps=5), show_progress=False, init=part)
+    other = replace(cfg, encoder=replace(cfg.encoder, features=8))
+    with pytest.raises(LearnError, match=r"another policy config: policy\.encoder"):
+        train([data], tmp_path / "b", other, tiny_train(steps=5), show_progress=False, init=part)
+    with pytest.raises(LearnError, match="another checkpoint folder"):
+        train([data], part, cfg, tiny_train(steps=20), show_progress=False, init=part)

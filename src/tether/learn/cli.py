@@ -82,6 +82,9 @@ def train_cmd(
     device: Annotated[str, typer.Option("--device", help="cpu, or cuda on a GPU machine.")] = _T.device,
     until_step: Annotated[int | None, typer.Option("--until-step", help="Pause at this step "
                                                    "(resumable); the schedule stays --steps long.")] = None,
+    init: Annotated[Path | None, typer.Option("--init", help="Start from this finished checkpoint's "
+                                              "weights and stats (same policy settings); fresh "
+                                              "optimiser and schedule.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
 ) -> None:
     """Train (or resume) a Diffusion Policy for TASK on the successful episodes of the datasets."""
@@ -98,7 +101,7 @@ def train_cmd(
                             EncoderConfig(name=encoder, head=head, block=block))
         tcfg = replace(_T, steps=steps, batch_size=batch_size, seed=seed, threads=threads,
                        checkpoint_every=checkpoint_every, device=device)
-        res = train(data, out, pcfg, tcfg, console=console, until_step=until_step)
+        res = train(data, out, pcfg, tcfg, console=console, until_step=until_step, init=init)
         console.print(f"trained {res.steps} steps on {res.episodes} episodes ({res.frames} frames): "
                       f"loss {res.final_loss:.4f}, {res.cpu_s / 60:.1f} CPU-min; checkpoint {out}")
         if as_json:

@@ -8,6 +8,11 @@ checkpoint's ``model.safetensors`` holds. Every ``checkpoint_every`` steps it wr
 weights, ``progress.json`` and a resume point; calling ``train`` again on the same folder with
 the same settings continues from there (random states included, so a resumed run draws the same
 batches as an uninterrupted one).
+
+``init`` warm-starts a new run from a finished checkpoint of the same policy config: its EMA
+weights start both the trained and the averaged weights, its normalisation stats are kept, and
+the optimiser and schedule start afresh (a cosine schedule with one warm restart, when the data
+are the same; a retraining on a grown play dataset, when they are not).
 """
 
 from __future__ import annotations
@@ -88,10 +93,12 @@ def _diff(saved: Any, given: Any, prefix: str) -> list[str]:
 
 
 def _check_same_run(out: Path, policy_cfg: PolicyConfig, train_cfg: TrainConfig,
-                    data: Sequence[str | Path]) -> dict[str, Any]:
+                    data: Sequence[str | Path], init: Path | None) -> dict[str, Any]:
     saved_p, saved_t, meta = ck.load_config(out)
     diffs = [d for d in _diff(saved_p, policy_cfg, "policy") if d]
     diffs += [d for d in _diff(saved_t, train_cfg, "train") if d.split(" ")[0][6:] not in _RESUMABLE_CHANGES]
+    if meta.get("init", {}).get("checkpoint") != (None if init is None else str(init.resolve())):
+        diffs.append(f"init (saved {meta.get('init', {}).get('checkpoint')!r}, given {init!r})")
     saved_roots = sorted(meta.get("data", []))
     given_roots = sorted(str(Path(d).resolve()) for d in data)
     if saved_roots != given_roots:
@@ -102,6 +109,23 @@ def _check_same_run(out: Path, policy_cfg: PolicyConfig, train_cfg: TrainConfig,
     return meta
 
 
+def _load_init(init: Path, policy_cfg: PolicyConfig
+               ) -> tuple[dict[str, torch.Tensor], ck.Stats, dict[str, Any]]:
+    """A finished checkpoint's EMA weights, stats and a record of it, for a warm start."""
+    saved_p, _, meta = ck.load_config(init)
+    diffs = _diff(saved_p, policy_cfg, "policy")
+    if diffs:
+        raise LearnError(f"--init {init} was trained with another policy config: " + "; ".join(diffs))
+    prog = ck.read_json(init / ck.PROGRESS, "the --init checkpoint's progress")
+    if not prog.get("done"):
+        raise LearnError(f"--init {init} has not finished training (step {prog.get('step')} of "
+                         f"{prog.get('steps')}); finish it first")
+    record = {"checkpoint": str(init.resolve()), "steps": int(prog["step"]), "cpu_s": float(prog["cpu_s"]),
+              "wall_s": float(prog["wall_s"]), "episodes": int(prog.get("episodes", 0)),
+              "data": meta.get("data", [])}
+    return ck.load_weights(init / ck.WEIGHTS), ck.Stats.load(init / ck.STATS), record
+
+
 def _bar(console: Console) -> Progress:
     return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                     TextColumn("{task.fields[status]}"), TimeElapsedColumn(), TextColumn("ETA"),
@@ -110,19 +134,27 @@ def _bar(console: Console) -> Progress:
 
 def train(data: Sequence[str | Path], out: str | Path, policy_cfg: PolicyConfig,
           train_cfg: TrainConfig | None = None, *, console: Console | None = None,
-          show_progress: bool = True, until_step: int | None = None) -> TrainResult:
+          show_progress: bool = True, until_step: int | None = None,
+          init: str | Path | None = None) -> TrainResult:
     """Train (or resume) a policy for ``policy_cfg.task`` into the checkpoint folder ``out``.
 
     With ``until_step`` the run pauses at that step (checkpointed, resumable, not done): a
-    schedule of ``train_cfg.steps`` trained in pieces, e.g. under a fixed compute budget.
+    schedule of ``train_cfg.steps`` trained in pieces, e.g. under a fixed compute budget. With
+    ``init`` the run starts from that finished checkpoint's weights (see the module docstring);
+    ``progress.json`` counts this run's steps and CPU only, ``config.json`` records the init's.
     """
     tcfg = train_cfg or TrainConfig()
     out = Path(out)
     console = console or Console(stderr=True)
     torch.set_num_threads(max(1, tcfg.threads))
+    init = None if init is None else Path(init)
+    if init is not None and out.resolve() == init.resolve():
+        raise LearnError("--init must be another checkpoint folder than --out")
+    init_weights, init_stats, init_record = (_load_init(init, policy_cfg) if init is not None
+                                             else (None, None, None))
     resume_meta = None
     if (out / ck.CONFIG).is_file():
-        resume_meta = _check_same_run(out, policy_cfg, tcfg, data)
+        resume_meta = _check_same_run(out, policy_cfg, tcfg, data, init)
         refs = ck.load_episodes(out)
         fps = int(resume_meta["fps"])
     else:
@@ -134,7 +166,7 @@ def train(data: Sequence[str | Path], out: str | Path, policy_cfg: PolicyConfig,
     cpu0 = _cpu_with_children()
     with _bar(console) if show_progress else _NullBar() as bar:
         tid = bar.add_task(f"caching {model.encoder.name} inputs", total=len(refs), status="")
-        stats = ck.Stats.load(out / ck.STATS) if resume_meta else None
+        stats = ck.Stats.load(out / ck.STATS) if resume_meta else init_stats
         td = TrainingData(refs, policy_cfg.data, model.encoder, stats,
                           progress=lambda k, n: bar.update(tid, completed=k))
     cache_cpu = _cpu_with_children() - cpu0
@@ -145,6 +177,8 @@ def train(data: Sequence[str | Path], out: str | Path, policy_cfg: PolicyConfig,
             from tether.learn.efficientnet import weights_sha256
 
             extra["encoder_weights_sha256"] = weights_sha256()
+        if init_record is not None:
+            extra["init"] = init_record
         ck.write_meta(out, policy_cfg, tcfg, td.stats, refs, fps, extra)
 
     device = torch.device(tcfg.device)
@@ -152,6 +186,11 @@ def train(data: Sequence[str | Path], out: str | Path, policy_cfg: PolicyConfig,
     params = [p for p in model.parameters() if p.requires_grad]
     optim = torch.optim.AdamW(params, lr=tcfg.lr, weight_decay=tcfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(optim, lambda s: lr_factor(s, tcfg))
+    if init_weights is not None:
+        missing, unexpected = model.load_state_dict(init_weights, strict=False)
+        if missing or unexpected:
+            raise LearnError(f"--init {init}: weights do not fit the config (missing {missing[:4]}, "
+                             f"unexpected {unexpected[:4]})")
     ema = {k: v.detach().clone() for k, v in model.state_dict().items()}
     torch.manual_seed(tcfg.seed)
     rng = np.random.default_rng(tcfg.seed)
