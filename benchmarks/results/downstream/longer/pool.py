@@ -16,6 +16,8 @@ def seeds(task: str, row: str, which: tuple[int, ...] = (0, 1, 2)) -> list[str]:
 # (task, row, files, colour): each row pools its files' trials
 S5 = (0, 1, 2, 3, 4)  # the play rows also have eval seeds 3 and 4 (ninth session, extra_seeds.sh)
 ROWS = [
+    (PTB, "dp-play, both play runs, 30000 + 30000 steps (warm restart, seeds 0-4)",
+     seeds(PTB, "dp-play2runs-warm60k", S5), "C6"),
     (PTB, "dp-play, both play runs (1000 attempts), 30000 steps (seeds 0-4)",
      seeds(PTB, "dp-play2runs-30k", S5), "C9"),
     (PTB, "dp-play, 30000 steps (seeds 0-4)", seeds(PTB, "dp-play-30k", S5), "C0"),
@@ -34,6 +36,8 @@ ROWS = [
     (PTB, "dp-demos78, 12000 steps (seed 0)", [f"{PTB}-dp-demos78-12k.json"], "C1"),
     (PTB, "dp-demos10, 12000 steps (seed 0)", [f"{PTB}-dp-demos10-12k.json"], "C2"),
     (PTB, "tether, 10 demos (seed 0)", [f"{PTB}-tether-seed0.json"], "C7"),
+    (BTS, "dp-play, both play runs, 30000 + 30000 steps (warm restart, seeds 0-4)",
+     seeds(BTS, "dp-play2runs-warm60k", S5), "C6"),
     (BTS, "dp-play, both play runs (1000 attempts), 30000 steps (seeds 0-4)",
      seeds(BTS, "dp-play2runs-30k", S5), "C9"),
     (BTS, "dp-play, 30000 steps (seeds 0-4)", seeds(BTS, "dp-play-30k", S5), "C0"),
@@ -97,8 +101,13 @@ for (task, pts), colour in zip(curve.items(), ("C0", "C1"), strict=True):
     ax.errorbar(x, y, yerr=[[p["success_rate"] - p["ci95"][0] for p in pts],
                             [p["ci95"][1] - p["success_rate"] for p in pts]],
                 marker="o", capsize=3, color=colour, label=task)
+for task, colour in ((PTB, "C0"), (BTS, "C1")):  # the same 1000 attempts, twice the steps
+    r = next(r for r in rows if r["task"] == task and r["files"] == seeds(task, "dp-play2runs-warm60k", S5))
+    lo_err, hi_err = r["success_rate"] - r["ci95"][0], r["ci95"][1] - r["success_rate"]
+    ax.errorbar([1030], [r["success_rate"]], yerr=[[lo_err], [hi_err]], marker="s", mfc="white", capsize=3,
+                color=colour, ls="none", label=f"{task}, 60000 steps (warm restart)")
 ax.axhline(0.8, color="k", ls="--", lw=0.8)
-ax.set_xlabel("play attempts whose successes trained the DP")
+ax.set_xlabel("play attempts whose successes trained the DP (circles: 30000 steps)")
 ax.set_ylabel("success (100 trials, 95 % CI)")
 ax.set_ylim(0, 1.02)
 ax.set_xticks([500, 1000])
