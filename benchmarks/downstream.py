@@ -80,11 +80,15 @@ def train_row(data: list[Path], ckpt: Path, task: str, encoder: str, episodes: i
     if threads is not None:  # not part of what a run computes (resumable with another value)
         tcfg = replace(tcfg, threads=threads)
     res = train(data, ckpt, pcfg, tcfg, until_step=stop_at)
-    acc = ckpt / "cache_cpu.json"
-    spent = json.loads(acc.read_text())["cache_cpu_s"] if acc.is_file() else 0.0
-    spent += res.cache_cpu_s
-    acc.write_text(json.dumps({"cache_cpu_s": spent}))
+    spent = cache_cpu_so_far(ckpt) + res.cache_cpu_s
+    (ckpt / "cache_cpu.json").write_text(json.dumps({"cache_cpu_s": spent}))
     return {**res.to_dict(), "cache_cpu_s": spent}
+
+
+def cache_cpu_so_far(ckpt: Path) -> float:
+    """CPU seconds spent caching for this checkpoint by earlier calls (``cache_cpu.json``)."""
+    acc = ckpt / "cache_cpu.json"
+    return json.loads(acc.read_text())["cache_cpu_s"] if acc.is_file() else 0.0
 
 
 def trained_row(ckpt: Path) -> dict[str, Any] | None:
@@ -93,10 +97,9 @@ def trained_row(ckpt: Path) -> dict[str, Any] | None:
     if not prog_path.is_file():
         return None
     prog = json.loads(prog_path.read_text())
-    acc = ckpt / "cache_cpu.json"
-    cache = json.loads(acc.read_text())["cache_cpu_s"] if acc.is_file() else 0.0
     return {"steps": int(prog["step"]), "episodes": int(prog["episodes"]), "frames": int(prog["frames"]),
-            "final_loss": float(prog["loss"]), "cpu_s": float(prog["cpu_s"]), "cache_cpu_s": cache}
+            "final_loss": float(prog["loss"]), "cpu_s": float(prog["cpu_s"]),
+            "cache_cpu_s": cache_cpu_so_far(ckpt)}
 
 
 def eval_row(ckpt: Path, task: str, trials: int, seed: int, log: Path) -> dict[str, Any]:
@@ -292,7 +295,6 @@ def main() -> None:
                     continue
                 print(f"[{task}] {name}: train {enc} on {n or have} episodes of {data}", flush=True)
                 tr = train_row(data, ckpt, task, enc, n, steps, stop_at, args.threads, args.head)
-            if not args.collect:
                 print(f"[{task}] {name}: evaluate {args.trials} trials", flush=True)
             ev = eval_row(ckpt, task, args.trials, args.seed, log)
             if enc not in per_frame:

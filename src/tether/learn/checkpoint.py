@@ -100,6 +100,14 @@ def load_weights(path: Path) -> dict[str, torch.Tensor]:
         raise LearnError(f"{path} is not a readable safetensors file: {exc}") from exc
 
 
+def load_weights_into(model: torch.nn.Module, path: Path, where: str) -> None:
+    """Load ``path``'s trained weights into ``model`` (its frozen trunk comes from its wheel)."""
+    missing, unexpected = model.load_state_dict(load_weights(path), strict=False)
+    if missing or unexpected:
+        raise LearnError(f"{where}: weights do not fit the config (missing {missing[:4]}, "
+                         f"unexpected {unexpected[:4]})")
+
+
 # --- resume state --------------------------------------------------------------------------------
 
 

@@ -67,11 +67,7 @@ class ChunkPolicy:
             if weights_sha256() != want:
                 raise LearnError(f"{self.checkpoint} was trained on other EfficientNet-Lite0 weights "
                                  f"(sha256 {want[:12]}…, installed {weights_sha256()[:12]}…)")
-        state = ck.load_weights(self.checkpoint / ck.WEIGHTS)
-        missing, unexpected = self.model.load_state_dict(state, strict=False)
-        if missing or unexpected:
-            raise LearnError(f"{self.checkpoint}: weights do not fit the config (missing {missing[:4]}, "
-                             f"unexpected {unexpected[:4]})")
+        ck.load_weights_into(self.model, self.checkpoint / ck.WEIGHTS, str(self.checkpoint))
         self.model.eval()
         self.device = torch.device(self.inference.device)
         self.model.to(self.device)

@@ -109,9 +109,9 @@ def _check_same_run(out: Path, policy_cfg: PolicyConfig, train_cfg: TrainConfig,
     return meta
 
 
-def _load_init(init: Path, policy_cfg: PolicyConfig
-               ) -> tuple[dict[str, torch.Tensor], ck.Stats, dict[str, Any]]:
-    """A finished checkpoint's EMA weights, stats and a record of it, for a warm start."""
+def _load_init(init: Path, policy_cfg: PolicyConfig) -> tuple[ck.Stats, dict[str, Any]]:
+    """A finished checkpoint's stats and a record of it, for a warm start (its weights are
+    loaded once the model is built)."""
     saved_p, _, meta = ck.load_config(init)
     diffs = _diff(saved_p, policy_cfg, "policy")
     if diffs:
@@ -123,7 +123,7 @@ def _load_init(init: Path, policy_cfg: PolicyConfig
     record = {"checkpoint": str(init.resolve()), "steps": int(prog["step"]), "cpu_s": float(prog["cpu_s"]),
               "wall_s": float(prog["wall_s"]), "episodes": int(prog.get("episodes", 0)),
               "data": meta.get("data", [])}
-    return ck.load_weights(init / ck.WEIGHTS), ck.Stats.load(init / ck.STATS), record
+    return ck.Stats.load(init / ck.STATS), record
 
 
 def _bar(console: Console) -> Progress:
@@ -150,14 +150,15 @@ def train(data: Sequence[str | Path], out: str | Path, policy_cfg: PolicyConfig,
     init = None if init is None else Path(init)
     if init is not None and out.resolve() == init.resolve():
         raise LearnError("--init must be another checkpoint folder than --out")
-    init_weights, init_stats, init_record = (_load_init(init, policy_cfg) if init is not None
-                                             else (None, None, None))
     resume_meta = None
+    init_stats, init_record = None, None
     if (out / ck.CONFIG).is_file():
         resume_meta = _check_same_run(out, policy_cfg, tcfg, data, init)
         refs = ck.load_episodes(out)
         fps = int(resume_meta["fps"])
     else:
+        if init is not None:
+            init_stats, init_record = _load_init(init, policy_cfg)
         if out.exists() and any(out.iterdir()):
             raise LearnError(f"{out} exists, is not empty and holds no checkpoint: choose another --out")
         refs, fps = select_episodes(data, policy_cfg.task, policy_cfg.data)
@@ -186,11 +187,8 @@ def train(data: Sequence[str | Path], out: str | Path, policy_cfg: PolicyConfig,
     params = [p for p in model.parameters() if p.requires_grad]
     optim = torch.optim.AdamW(params, lr=tcfg.lr, weight_decay=tcfg.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(optim, lambda s: lr_factor(s, tcfg))
-    if init_weights is not None:
-        missing, unexpected = model.load_state_dict(init_weights, strict=False)
-        if missing or unexpected:
-            raise LearnError(f"--init {init}: weights do not fit the config (missing {missing[:4]}, "
-                             f"unexpected {unexpected[:4]})")
+    if init is not None and resume_meta is None:  # a fresh warm start (a resume loads its state below)
+        ck.load_weights_into(model, init / ck.WEIGHTS, f"--init {init}")
     ema = {k: v.detach().clone() for k, v in model.state_dict().items()}
     torch.manual_seed(tcfg.seed)
     rng = np.random.default_rng(tcfg.seed)

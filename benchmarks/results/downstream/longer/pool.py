@@ -13,21 +13,30 @@ def seeds(task: str, row: str, which: tuple[int, ...] = (0, 1, 2)) -> list[str]:
     return [f"{task}-{row}-seed{s}.json" for s in which]
 
 
-# (task, row, files, colour): each row pools its files' trials
 S5 = (0, 1, 2, 3, 4)  # the play rows also have eval seeds 3 and 4 (ninth session, extra_seeds.sh)
+
+
+def play_rows(task: str) -> list[tuple[str, str, list[str], str]]:
+    """The DP-on-play rows both tasks have, newest first."""
+    return [
+        (task, "dp-play, both play runs, 30000 + 30000 steps (warm restart, seeds 0-4)",
+         seeds(task, "dp-play2runs-warm60k", S5), "C6"),
+        (task, "the same, 5 DDIM steps per chunk instead of 10 (seeds 0, 1, 2)",
+         seeds(task, "dp-play2runs-warm60k-ddim5"), "C8"),
+        (task, "the same, 10 DDIM steps (seeds 0, 1, 2)", seeds(task, "dp-play2runs-warm60k"), "C6"),
+        (task, "dp-play, both play runs (1000 attempts), 30000 steps (seeds 0-4)",
+         seeds(task, "dp-play2runs-30k", S5), "C9"),
+        (task, "dp-play, 30000 steps (seeds 0-4)", seeds(task, "dp-play-30k", S5), "C0"),
+        (task, "dp-play, both play runs (1000 attempts), 30000 steps (seeds 0, 1, 2)",
+         seeds(task, "dp-play2runs-30k"), "C9"),
+        (task, "dp-play, 30000 steps (seeds 0, 1, 2)", seeds(task, "dp-play-30k"), "C0"),
+        (task, "dp-play, 30000 steps (seed 0)", seeds(task, "dp-play-30k", (0,)), "C0"),
+    ]
+
+
+# (task, row, files, colour): each row pools its files' trials
 ROWS = [
-    (PTB, "dp-play, both play runs, 30000 + 30000 steps (warm restart, seeds 0-4)",
-     seeds(PTB, "dp-play2runs-warm60k", S5), "C6"),
-    (PTB, "the same, 5 DDIM steps per chunk instead of 10 (seeds 0, 1, 2)",
-     seeds(PTB, "dp-play2runs-warm60k-ddim5"), "C8"),
-    (PTB, "the same, 10 DDIM steps (seeds 0, 1, 2)", seeds(PTB, "dp-play2runs-warm60k"), "C6"),
-    (PTB, "dp-play, both play runs (1000 attempts), 30000 steps (seeds 0-4)",
-     seeds(PTB, "dp-play2runs-30k", S5), "C9"),
-    (PTB, "dp-play, 30000 steps (seeds 0-4)", seeds(PTB, "dp-play-30k", S5), "C0"),
-    (PTB, "dp-play, both play runs (1000 attempts), 30000 steps (seeds 0, 1, 2)",
-     seeds(PTB, "dp-play2runs-30k"), "C9"),
-    (PTB, "dp-play, 30000 steps (seeds 0, 1, 2)", seeds(PTB, "dp-play-30k"), "C0"),
-    (PTB, "dp-play, 30000 steps (seed 0)", seeds(PTB, "dp-play-30k", (0,)), "C0"),
+    *play_rows(PTB),
     (PTB, "dp-demos78, 30000 steps (seeds 0, 1, 2)", seeds(PTB, "dp-demos78-30k"), "C1"),
     (PTB, "dp-demos156 (78 + 78 scripted), 30000 steps (seeds 0, 1, 2)",
      seeds(PTB, "dp-demos156-30k"), "C3"),
@@ -39,18 +48,7 @@ ROWS = [
     (PTB, "dp-demos78, 12000 steps (seed 0)", [f"{PTB}-dp-demos78-12k.json"], "C1"),
     (PTB, "dp-demos10, 12000 steps (seed 0)", [f"{PTB}-dp-demos10-12k.json"], "C2"),
     (PTB, "tether, 10 demos (seed 0)", [f"{PTB}-tether-seed0.json"], "C7"),
-    (BTS, "dp-play, both play runs, 30000 + 30000 steps (warm restart, seeds 0-4)",
-     seeds(BTS, "dp-play2runs-warm60k", S5), "C6"),
-    (BTS, "the same, 5 DDIM steps per chunk instead of 10 (seeds 0, 1, 2)",
-     seeds(BTS, "dp-play2runs-warm60k-ddim5"), "C8"),
-    (BTS, "the same, 10 DDIM steps (seeds 0, 1, 2)", seeds(BTS, "dp-play2runs-warm60k"), "C6"),
-    (BTS, "dp-play, both play runs (1000 attempts), 30000 steps (seeds 0-4)",
-     seeds(BTS, "dp-play2runs-30k", S5), "C9"),
-    (BTS, "dp-play, 30000 steps (seeds 0-4)", seeds(BTS, "dp-play-30k", S5), "C0"),
-    (BTS, "dp-play, both play runs (1000 attempts), 30000 steps (seeds 0, 1, 2)",
-     seeds(BTS, "dp-play2runs-30k"), "C9"),
-    (BTS, "dp-play, 30000 steps (seeds 0, 1, 2)", seeds(BTS, "dp-play-30k"), "C0"),
-    (BTS, "dp-play, 30000 steps (seed 0)", seeds(BTS, "dp-play-30k", (0,)), "C0"),
+    *play_rows(BTS),
     (BTS, "tether, 10 demos (seed 0)", [f"{BTS}-tether-seed0.json"], "C7"),
 ]
 
