@@ -40,7 +40,7 @@ import numpy as np
 
 from tether.correspondence.base import Matcher, View
 from tether.correspondence.feature_cache import FeatureCache
-from tether.correspondence.registry import make_matcher
+from tether.correspondence.registry import make_matcher, parse_matcher_spec
 from tether.geometry import triangulate_midpoint
 from tether.rotations import quat_multiply
 from tether.sim.config import load_config
@@ -89,7 +89,8 @@ class Bench:
             if b == "oracle":  # privileged: built per world, with that world's truth
                 continue
             try:
-                m = make_matcher(b)
+                name, options = parse_matcher_spec(b)  # sift:coarse_color=gray compares settings
+                m = make_matcher(name, **options)
             except Exception as exc:  # a missing extra or missing weights: say so in the table
                 self.notes[b] = f"skipped: {exc}"
                 continue
@@ -258,7 +259,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--demos", type=Path, required=True)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/correspondence"))
-    ap.add_argument("--backends", default="sift,xfeat,dense,oracle")
+    ap.add_argument("--backends", default="sift,xfeat,dense,oracle",
+                    help="matchers, optionally with settings: sift:coarse_color=gray:refine_radius=2")
     ap.add_argument("--scenes", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--groups", default="in-distribution,apple,strawberry,basket,cup,turns")
@@ -283,7 +285,7 @@ def main() -> None:
     for b in bench.run:  # one file per backend, so backends can be run at different times
         per = {g: r[b] for g, r in results.items()}
         blob = json.dumps({"meta": meta, "results": per}, indent=1)
-        (args.out / f"correspondence_{b}.json").write_text(blob)
+        (args.out / f"correspondence_{b.replace(':', '+')}.json").write_text(blob)
     combine(args.out)
 
 

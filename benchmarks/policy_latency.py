@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from tether.correspondence.feature_cache import FeatureCache
-from tether.correspondence.registry import make_matcher
+from tether.correspondence.registry import make_matcher, parse_matcher_spec
 from tether.policies import PolicyConfig, TetherPolicy
 from tether.sim.evaluation import trial_rng
 from tether.sim.world import SimWorld
@@ -105,7 +105,8 @@ def main() -> None:
     world = SimWorld(cameras=["left", "right"])
     cache = FeatureCache(args.feature_cache) if args.feature_cache is not None else None
     cached_before = len(list(args.feature_cache.rglob("*.npz"))) if args.feature_cache is not None else 0
-    policy = TetherPolicy(demos, make_matcher(args.backend, truth=world.truth), PolicyConfig(),
+    name, options = parse_matcher_spec(args.backend)  # sift:coarse_color=gray, ...
+    policy = TetherPolicy(demos, make_matcher(name, truth=world.truth, **options), PolicyConfig(),
                           feature_cache=cache)
     rows = []
     for i in range(args.scenes):
@@ -133,7 +134,7 @@ def main() -> None:
     print(f"\nloading {len(demos)} summaries: {load_s:.2f} s; load average at start "
           f"{[round(x, 2) for x in load_start]}, at end {[round(x, 2) for x in load_end]}")
     args.out.mkdir(parents=True, exist_ok=True)
-    path = args.out / f"policy_latency_{args.backend}{'_' + args.tag if args.tag else ''}.json"
+    path = args.out / f"policy_latency_{name}{'_' + args.tag if args.tag else ''}.json"
     path.write_text(json.dumps({
         "backend": args.backend, "task": args.task, "num_demos": len(demos), "code": _code_version(),
         "feature_cache": str(args.feature_cache) if args.feature_cache is not None else None,

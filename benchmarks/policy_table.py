@@ -27,10 +27,18 @@ from pathlib import Path
 
 import numpy as np
 
+from tether.correspondence.registry import parse_matcher_spec
 from tether.play.stats import wilson
 from tether.sim.challenge import CHALLENGE_TASK_NAMES, is_challenge
 from tether.sim.demos import ensure_demos, ensure_demos_of
-from tether.sim.evaluation import evaluate_policy, latency_split
+from tether.sim.evaluation import (
+    EvalCell,
+    EvalResult,
+    evaluate_cells,
+    evaluate_policy,
+    latency_split,
+    make_cell,
+)
 from tether.sim.tasks import TASK_NAMES, get_task
 from tether.sim.workers import SimWorkers, sim_workers
 
@@ -83,6 +91,12 @@ def commit() -> str:
     return head + ("+dirty" if dirty else "")
 
 
+def _which(entry: dict) -> tuple[str, str, int, str, str | None]:
+    """The (row, column) of a cell's JSON entry."""
+    variant = None if entry["variant"] == "default" else entry["variant"]
+    return entry["policy"], entry["correspondence"], entry["num_demos"], entry["task"], variant
+
+
 def record_missing(root: Path, tasks: list[str], num: int, workers: SimWorkers | None = None) -> None:
     for task in tasks:  # one dataset per world (demos_for), so one task at a time
         where = demos_for(root, task)
@@ -100,7 +114,8 @@ def main() -> None:
     ap.add_argument("--demos", type=Path, default=None)
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--backends", default="oracle,sift")
+    ap.add_argument("--backends", default="oracle,sift",
+                    help="matchers, each optionally with settings: sift:coarse_color=gray:refine_radius=2")
     ap.add_argument("--num-demos", default="10,5,1")
     ap.add_argument("--columns", default="all")
     ap.add_argument("--baselines", default="replay,pose-oracle")
@@ -141,6 +156,7 @@ def run(args: argparse.Namespace, pool: SimWorkers | None) -> None:
     planned = {(policy, backend, k, task, variant, args.cross_view, args.trials)
                for policy, backend, k in rows for task, variant in cols}
     others = [e for key, e in done.items() if key not in planned]  # other cells stay in the JSON
+    todo = []  # (row, column) of the cells to run, in table order
     for policy, backend, k in rows:
         for task, variant in cols:
             key = (policy, backend, k, task, variant, args.cross_view, args.trials)
@@ -148,27 +164,53 @@ def run(args: argparse.Namespace, pool: SimWorkers | None) -> None:
                 entry = done[key]
                 results.append(entry)
                 cell[(policy, backend, k, task, variant)] = entry["success_rate"]
-                continue
-            if task not in ready:
-                record_missing(demos, [task], 10, pool)
+            else:
+                todo.append((policy, backend, k, task, variant))
+
+    def eval_cell(policy: str, backend: str, k: int, task: str, variant: str | None) -> EvalCell:
+        name, options = parse_matcher_spec(backend if backend != "none" else "oracle")
+        return make_cell(task, demos_for(demos, task), policy=policy, correspondence=name,
+                         matcher_kwargs=options, num_demos=k, variant=variant, cross_view=args.cross_view)
+
+    def finished(which: tuple[str, str, int, str, str | None], res: EvalResult, wall_s: float) -> None:
+        policy, backend, k, task, variant = which
+        entry = {**res.summary(), "cross_view": args.cross_view, "latency": latency_split(res),
+                 "ci95": wilson(res.successes, res.trials), "seed": args.seed, "commit": code,
+                 "wall_s": wall_s, "failures": [r.reason for r in res.results if not r.success],
+                 "trials_log": res.to_dict()["results"]}
+        entry["correspondence"] = backend  # with its settings (sift:coarse_color=gray)
+        if policy == "pose-oracle":
+            entry["correspondence"] = "none"
+        results.append(entry)
+        cell[which] = res.success_rate
+        print(f"{policy:11s} {backend:7s} k={k:2d} {task}{':' + variant if variant else '':12s} "
+              f"{res.successes}/{res.trials}  decision {res.mean_decision_s:.2f}s", flush=True)
+        write()
+
+    def write() -> None:
+        path.write_text(json.dumps({"rows": others + results, "workers": args.workers,
+                                    "wall_s": time.perf_counter() - t_start}, indent=2, default=float))
+
+    if pool is None:  # one cell after another, in this process
+        for which in todo:
+            task = which[3]
+            if task not in ready:  # demos are recorded (when missing) just before a task's first cell
+                record_missing(demos, [task], 10)
                 ready.add(task)
+            policy, backend, k, _, variant = which
+            name, options = parse_matcher_spec(backend if backend != "none" else "oracle")
             t0 = time.perf_counter()
             res = evaluate_policy(task, demos_for(demos, task), trials=args.trials, seed=args.seed,
-                                  policy=policy, correspondence=backend if backend != "none" else "oracle",
-                                  num_demos=k, variant=variant, cross_view=args.cross_view, workers=pool)
-            entry = {**res.summary(), "cross_view": args.cross_view, "latency": latency_split(res),
-                     "ci95": wilson(res.successes, res.trials), "seed": args.seed, "commit": code,
-                     "wall_s": time.perf_counter() - t0,
-                     "failures": [r.reason for r in res.results if not r.success],
-                     "trials_log": res.to_dict()["results"]}
-            if policy == "pose-oracle":
-                entry["correspondence"] = "none"
-            results.append(entry)
-            cell[(policy, backend, k, task, variant)] = res.success_rate
-            print(f"{policy:11s} {backend:7s} k={k:2d} {task}{':' + variant if variant else '':12s} "
-                  f"{res.successes}/{res.trials}  decision {res.mean_decision_s:.2f}s", flush=True)
-            path.write_text(json.dumps({"rows": others + results, "workers": args.workers,
-                                        "wall_s": time.perf_counter() - t_start}, indent=2, default=float))
+                                  policy=policy, correspondence=name, matcher_kwargs=options,
+                                  num_demos=k, variant=variant, cross_view=args.cross_view)
+            finished(which, res, time.perf_counter() - t0)
+    else:  # every cell at once: a worker keeps to a cell (its world, policy and demo features)
+        record_missing(demos, list(dict.fromkeys(w[3] for w in todo)), 10, pool)
+        evaluate_cells([eval_cell(*which) for which in todo], pool, trials=args.trials, seed=args.seed,
+                       done=lambda j, res, span: finished(todo[j], res, span))
+        order = {which: i for i, which in enumerate((*r, t, v) for r in rows for t, v in cols)}
+        results.sort(key=lambda e: order.get(_which(e), -1))  # table order, not the finishing order
+        write()
     header = [f"{t}{' (' + v + ')' if v else ''}" for t, v in cols]
     print("\n| policy | correspondence | demos | " + " | ".join(header) + " |")
     print("|---" * (3 + len(cols)) + "|")

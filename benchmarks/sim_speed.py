@@ -29,14 +29,18 @@ from tether.sim.challenge import CHALLENGE_TASK_NAMES
 from tether.sim.challenge.config import scene_for
 from tether.sim.evaluation import trial_rng
 from tether.sim.expert import ScriptedExpert
+from tether.sim.scene import RENDER_SLICES, RENDER_STACKS
 from tether.sim.world import SimWorld
 
 
-def speed(num_cams: int, width: int, height: int, steps: int, task: str = "pineapple-table-bowl") -> float:
+def speed(num_cams: int, width: int, height: int, steps: int, task: str = "pineapple-table-bowl",
+          tessellation: tuple[int, int] | None = None) -> float:
     cfg = scene_for(task)
     cams = {n: replace(c, width=width, height=height) for n, c in cfg.cameras.items()}
     names = ["left", "right", "wrist"][:num_cams]
     world = SimWorld(replace(cfg, cameras=cams), cameras=names)
+    if tessellation is not None:  # before the first render: the renderer's context is built then
+        world.model.vis.quality.numslices, world.model.vis.quality.numstacks = tessellation
     rng = np.random.default_rng(0)
     done, wall = 0, 0.0
     while done < steps:
@@ -92,10 +96,16 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--speed-steps", type=int, default=300)
     ap.add_argument("--scenes", default="play", help="play, challenge or play,challenge")
+    ap.add_argument("--tessellation", default=None, metavar="SLICESxSTACKS",
+                    help="curved primitives' tessellation (28x16: MuJoCo's default); default: the scene's")
     ap.add_argument("--trial-seed", type=int, default=None,
                     help="expert scenes from the policy table's trial seeds (held out), not dev seeds")
     args = ap.parse_args()
     scenes = args.scenes.split(",")
+    tess = None
+    if args.tessellation:
+        slices, _, stacks = args.tessellation.partition("x")
+        tess = (int(slices), int(stacks))
     load_before = os.getloadavg()
     rows = []
     if args.speed_steps <= 0:  # experts only
@@ -108,12 +118,12 @@ def main() -> None:
                 if n == 0 and w == 640:
                     continue
                 rows.append({"scene": "play", "cameras": n, "resolution": f"{w}x{h}",
-                             "x_real_time": round(speed(n, w, h, args.speed_steps), 2)})
+                             "x_real_time": round(speed(n, w, h, args.speed_steps, tessellation=tess), 2)})
     if "challenge" in scenes_speed:
         for task in CHALLENGE_TASK_NAMES:
             for n in (0, 2):
                 rows.append({"scene": task, "cameras": n, "resolution": "320x240",
-                             "x_real_time": round(speed(n, 320, 240, args.speed_steps, task), 2)})
+                             "x_real_time": round(speed(n, 320, 240, args.speed_steps, task, tess), 2)})
     names = (tasks.TASK_NAMES if "play" in scenes else ()) + (
         CHALLENGE_TASK_NAMES if "challenge" in scenes else ())
     success = expert_success(args.seeds, names, args.trial_seed) if args.seeds > 0 else {}
@@ -131,7 +141,9 @@ def main() -> None:
         print(f"| {t} | {s['successes']}/{s['trials']} | {s['rate']:.2f} |")
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "sim_speed.json"
-    path.write_text(json.dumps({"speed": rows, "expert": success, "load_average": load}, indent=2))
+    tess_used = args.tessellation or f"{RENDER_SLICES}x{RENDER_STACKS}"
+    path.write_text(json.dumps({"speed": rows, "tessellation": tess_used,
+                                "expert": success, "load_average": load}, indent=2))
     print(f"\nwrote {path}")
 
 

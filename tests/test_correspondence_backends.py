@@ -16,6 +16,7 @@ from tether.correspondence.registry import (
     MissingBackendError,
     UnknownMatcherError,
     make_matcher,
+    parse_matcher_spec,
     register_matcher,
     registered_matchers,
 )
@@ -111,6 +112,31 @@ def test_sift_gray_mode_and_no_mask_also_work(pair):
     for m in (make_matcher("sift", color="gray"), make_matcher("sift", use_change_mask=False)):
         r = m.match(src, q, tgt)
         assert np.all(np.linalg.norm(r.pixels - (q + SHIFT), axis=1) < 2.0)
+
+
+def test_sift_gray_coarse_pass_finds_the_patch_and_keys_its_features_apart(pair):
+    src, tgt = pair
+    q = _inner_queries()
+    mixed = make_matcher("sift", coarse_color="gray")
+    r = mixed.match(src, q, tgt)
+    assert np.all(np.linalg.norm(r.pixels - (q + SHIFT), axis=1) < 2.0)
+    _, feats = mixed._features(src)
+    assert len(feats.coarse.planes) == 1 and len(feats.fine.planes) == 3
+    # stored grids of the grey coarse pass must never be read back as LAB ones
+    assert mixed.feature_description() != make_matcher("sift").feature_description()
+    same = make_matcher("sift", coarse_color="lab")
+    assert same.feature_description() == make_matcher("sift").feature_description()
+    with pytest.raises(ValueError, match="coarse_color"):
+        make_matcher("sift", coarse_color="hsv")
+
+
+def test_matcher_spec_names_settings():
+    assert parse_matcher_spec("sift") == ("sift", {})
+    assert parse_matcher_spec("sift:coarse_color=gray:refine_radius=2:back_penalty=0.5") == (
+        "sift", {"coarse_color": "gray", "refine_radius": 2, "back_penalty": 0.5})
+    assert parse_matcher_spec("sift:coarse_color=none") == ("sift", {"coarse_color": None})
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        parse_matcher_spec("sift:gray")
 
 
 def test_sift_unchanged_points_map_to_themselves(pair, sift):

@@ -62,3 +62,18 @@ def test_a_workers_error_is_the_error_the_sequential_run_raises(pool, demos):
         evaluate_policy(TASK, demos, trials=1, correspondence="nope", num_demos=1)
     with pytest.raises(TetherError, match="unknown matcher 'nope'"):
         evaluate_policy(TASK, demos, trials=1, correspondence="nope", num_demos=1, workers=pool)
+
+
+def test_cells_evaluated_at_once_are_each_the_sequential_evaluation(pool, demos):
+    from tether.sim.evaluation import evaluate_cells, make_cell
+
+    kw = {"trials": 2, "seed": 5}
+    specs = [{"correspondence": "sift", "num_demos": 2}, {"policy": "replay", "num_demos": 1}]
+    seq = [evaluate_policy(TASK, demos, **kw, **s) for s in specs]
+    seen = []
+    par = evaluate_cells([make_cell(TASK, demos, **s) for s in specs], pool, **kw,
+                         done=lambda j, res, span: seen.append((j, span >= 0)))
+    assert sorted(seen) == [(0, True), (1, True)]
+    for a, b in zip(par, seq, strict=True):
+        assert _without_times(a.results) == _without_times(b.results)
+        assert a.summary() | {"mean_decision_s": 0} == b.summary() | {"mean_decision_s": 0}

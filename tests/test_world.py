@@ -218,3 +218,13 @@ def test_render_refuses_an_out_array_it_cannot_write_into(camera_world):
         w.render(["left"], out={"left": strided})
     with pytest.raises(SimError, match="shape"):
         w.render(["left"], out={"left": np.zeros((h, wd + 2, 3), np.uint8)})
+
+
+def test_curved_primitives_are_drawn_finer_than_a_pixel_at_the_cameras_resolution(camera_world):
+    from tether.sim.scene import RENDER_SLICES, RENDER_STACKS
+
+    q = camera_world.model.vis.quality
+    assert (q.numslices, q.numstacks) == (RENDER_SLICES, RENDER_STACKS)
+    # a silhouette's largest gap to the true circle, r (1 - cos(pi / slices)), stays under a pixel
+    # for objects of up to 50 px radius (all of them, at 640x480)
+    assert 50 * (1 - np.cos(np.pi / q.numslices)) < 1.0

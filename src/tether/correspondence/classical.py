@@ -106,6 +106,13 @@ class SiftConfig:
     change: ChangeMaskConfig = field(default_factory=ChangeMaskConfig)
     use_change_mask: bool = True
     color: str = "lab"  # "lab": describe lightness and both colour axes (3x cost); or "gray"
+    # planes of the coarse pass (None: as ``color``). "gray" there describes a third of the
+    # coarse points' histograms; the step-1 refinement still decides in ``color``
+    coarse_color: str | None = None
+
+    @property
+    def coarse_planes(self) -> str:
+        return self.color if self.coarse_color is None else self.coarse_color
 
 
 def _channels(image: NDArray[np.uint8], mode: str) -> list[NDArray[np.uint8]]:
@@ -361,9 +368,10 @@ class _ImageFeatures:
 
     def __init__(self, image: NDArray[np.uint8], cfg: SiftConfig, max_pixels: int) -> None:
         planes = _channels(image, cfg.color)
+        coarse = planes if cfg.coarse_planes == cfg.color else _channels(image, cfg.coarse_planes)
         patch = cfg.patch_px * image.shape[1] / cfg.reference_width
         self.fine = _Level(planes, 1.0, patch)
-        self.coarse = _Level(planes, cfg.coarse_scale, patch)
+        self.coarse = _Level(coarse, cfg.coarse_scale, patch)
         self.fine_px = _PixelDescriptors(self.fine, max_pixels)
         # coarse descriptors outside the grid: only queries and back-match starts, a few per match
         self.coarse_px = _PixelDescriptors(self.coarse, max(1, max_pixels // 8))
@@ -388,8 +396,10 @@ class ClassicalMatcher(CachedFeatures):
         self.config = config or SiftConfig()
         if self.config.coarse_step < 1 or self.config.refine_radius < 1:
             raise ValueError("coarse_step and refine_radius must be >= 1")
-        if self.config.color not in ("lab", "gray"):
-            raise ValueError(f"color must be 'lab' or 'gray', got {self.config.color!r}")
+        for name in ("color", "coarse_color"):
+            value = getattr(self.config, name)
+            if value not in ("lab", "gray") and not (name == "coarse_color" and value is None):
+                raise ValueError(f"{name} must be 'lab' or 'gray', got {value!r}")
         if not 0.0 < self.config.coarse_scale <= 1.0:
             raise ValueError("coarse_scale must be in (0, 1]")
         self._sift = cv2.SIFT_create()
@@ -409,12 +419,15 @@ class ClassicalMatcher(CachedFeatures):
         c = self.config
         return {"backend": self.name, "version": SIFT_FEATURE_VERSION, "opencv": cv2.__version__,
                 "patch_px": c.patch_px, "reference_width": c.reference_width,
-                "coarse_scale": c.coarse_scale, "coarse_step": c.coarse_step, "color": c.color}
+                "coarse_scale": c.coarse_scale, "coarse_step": c.coarse_step, "color": c.color,
+                **({"coarse_color": c.coarse_planes} if c.coarse_planes != c.color else {})}
 
     def _features(self, view: View) -> tuple[bytes, _ImageFeatures]:
         """The view's kept features (made on first sight; least recently used ones are dropped)."""
         image = view.image
-        key = view.content_key() + self.config.color.encode()
+        cfg = self.config
+        key = view.content_key() + cfg.color.encode() + (b"" if cfg.coarse_planes == cfg.color
+                                                          else b"/" + cfg.coarse_planes.encode())
         with self._lock:
             feats = self._images.get(key)
             if feats is not None:

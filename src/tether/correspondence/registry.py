@@ -117,3 +117,28 @@ def make_matcher(name: str, *, truth: Any = None, **kwargs: Any) -> Matcher:
             f"matcher {name!r} needs the Python package {root!r}, which is not installed; "
             f"install it with: pip install 'tether[{extra}]'"
         ) from exc
+
+
+def _option_value(text: str) -> Any:
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return None if text.lower() == "none" else text
+
+
+def parse_matcher_spec(spec: str) -> tuple[str, dict[str, Any]]:
+    """``"sift:coarse_color=gray:refine_radius=2"`` -> ``("sift", {"coarse_color": "gray", ...})``.
+
+    Benchmarks compare settings of one backend side by side with such specs; numbers become
+    ints or floats, ``none`` None, anything else stays a string.
+    """
+    name, *options = spec.split(":")
+    kwargs: dict[str, Any] = {}
+    for opt in options:
+        key, eq, value = opt.partition("=")
+        if not eq or not key:
+            raise ValueError(f"matcher option {opt!r} in {spec!r} is not KEY=VALUE")
+        kwargs[key] = _option_value(value)
+    return name, kwargs

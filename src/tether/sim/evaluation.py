@@ -199,6 +199,47 @@ class TrialRunner:
         self.world.close()
 
 
+def make_cell(
+    task: str,
+    demos: str | Path,
+    *,
+    policy: str = "tether",
+    correspondence: str = DEFAULT_CORRESPONDENCE,
+    num_demos: int = 10,
+    variant: str | None = None,
+    config: SceneConfig | None = None,
+    matcher_kwargs: dict[str, Any] | None = None,
+    cross_view: str | None = None,
+    record: bool = False,
+) -> EvalCell:
+    """The cell that :func:`evaluate_policy` runs (an unknown task fails here, before any work)."""
+    get_task(task)
+    cfg = scene_for(task, config)  # a challenge task brings its own scene (the cell carries it)
+    _warn_if_other_world(demos, cfg)
+    return EvalCell(task, str(demos), policy, correspondence, num_demos, variant, cfg,
+                    tuple(sorted((matcher_kwargs or {}).items())), cross_view, record)
+
+
+def _demos_used(cell: EvalCell) -> int:
+    """How many demos a cell's policy gets; loading them here also fills the summary cache once,
+    before any worker needs it (an error if there are none)."""
+    used = len(load_summaries(cell.demos, cell.task, limit=cell.num_demos))
+    if not used:
+        raise TetherError(f"{cell.demos}: no successful demos of task {cell.task!r}")
+    return used
+
+
+def _result(cell: EvalCell, used: int, trials: int, results: list[TrialResult]) -> EvalResult:
+    policy = cell.policy
+    result = EvalResult(cell.task, policy, cell.correspondence if policy in NEEDS_MATCHER else "none", used,
+                        cell.variant or "default", trials, 0, 0, 0.0, results)
+    result.successes = sum(int(r.success) for r in results)
+    result.infeasible = sum(int(r.infeasible) for r in results)
+    times = [r.decision_s for r in result.results if not r.infeasible] or [0.0]
+    result.mean_decision_s = float(np.mean(times))
+    return result
+
+
 def evaluate_policy(
     task: str,
     demos: str | Path,
@@ -222,16 +263,15 @@ def evaluate_policy(
     spread over them; each trial keeps its seed, so the results are the sequential run's (the
     decision times aside). ``progress`` then sees trials in the order they finish.
     """
-    get_task(task)
-    cfg = scene_for(task, config)  # a challenge task brings its own scene (the cell carries it)
-    _warn_if_other_world(demos, cfg)
-    cell = EvalCell(task, str(demos), policy, correspondence, num_demos, variant, cfg,
-                    tuple(sorted((matcher_kwargs or {}).items())), cross_view, record_dir is not None)
+    cell = make_cell(task, demos, policy=policy, correspondence=correspondence, num_demos=num_demos,
+                     variant=variant, config=config, matcher_kwargs=matcher_kwargs, cross_view=cross_view,
+                     record=record_dir is not None)
     ds_out = None
     if record_dir is not None:
         from tether.sim.demos import open_or_create
 
-        ds_out = open_or_create(record_dir, cfg)
+        assert cell.config is not None
+        ds_out = open_or_create(record_dir, cell.config)
     if workers is None:
         runner = TrialRunner(cell)
         try:
@@ -240,17 +280,42 @@ def evaluate_policy(
             runner.close()
         used = runner.num_demos
     else:
-        used = len(load_summaries(demos, task, limit=num_demos))
-        if not used:
-            raise TetherError(f"{demos}: no successful demos of task {task!r}")
+        used = _demos_used(cell)
         results = _run_trials(lambda: workers.trials(cell, seed, trials), ds_out, progress)
-    result = EvalResult(task, policy, correspondence if policy in NEEDS_MATCHER else "none", used,
-                        variant or "default", trials, 0, 0, 0.0, results)
-    result.successes = sum(int(r.success) for r in results)
-    result.infeasible = sum(int(r.infeasible) for r in results)
-    times = [r.decision_s for r in result.results if not r.infeasible] or [0.0]
-    result.mean_decision_s = float(np.mean(times))
-    return result
+    return _result(cell, used, trials, results)
+
+
+def evaluate_cells(
+    cells: list[EvalCell],
+    workers: SimWorkers,
+    *,
+    trials: int = 20,
+    seed: int = 0,
+    done: Callable[[int, EvalResult, float], None] | None = None,
+) -> list[EvalResult]:
+    """Every cell's ``trials`` seeded trials at once on the workers; the results are each cell's
+    sequential :func:`evaluate_policy` result (the decision times aside).
+
+    A worker stays on one cell while it has trials left, and a free worker takes the next cell
+    nobody works on (or helps the one with the most trials left), so each worker builds a cell's
+    world, policy and demo features once instead of every worker building every cell. ``done``
+    sees (cell index, result, seconds from the cell's first trial to its last) as cells finish.
+    Cells that record episodes are not supported here (use :func:`evaluate_policy`).
+    """
+    if any(c.record for c in cells):
+        raise TetherError("evaluate_cells does not record episodes; use evaluate_policy")
+    if trials < 1:
+        raise TetherError(f"trials must be at least 1, got {trials}")
+    used = [_demos_used(c) for c in cells]  # the summary caches, filled once, by the driver
+    got: list[dict[int, TrialResult]] = [{} for _ in cells]
+    out: list[EvalResult | None] = [None] * len(cells)
+    for j, trial, (res, _), span in workers.cell_trials([(c, seed, trials) for c in cells]):
+        got[j][trial] = res
+        if len(got[j]) == trials:
+            out[j] = _result(cells[j], used[j], trials, [got[j][t] for t in range(trials)])
+            if done is not None:
+                done(j, out[j], span)
+    return [r for r in out if r is not None]
 
 
 def _run_trials(

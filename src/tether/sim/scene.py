@@ -27,6 +27,15 @@ WALL_THICKNESS = 0.006
 BOTTOM_THICKNESS = 0.01
 _TEXTURE_DIR = Path(tempfile.gettempdir()) / "tether-textures"
 
+# Curved primitives (spheres, capsules, cylinders) are drawn as polygons of this many slices and
+# stacks (MuJoCo's default: 28 x 16). With 16 slices a silhouette deviates from the true circle by
+# r (1 - cos(pi / 16)) = 0.019 r, under a pixel for the objects in these views, and the software
+# renderer draws far fewer triangles: 15-30 % less render time per frame. At 640x480 the images
+# differ by 0.09 grey levels on average, nearly all of it faceted shading on the large cylinder
+# near the cameras (benchmarks/results/sim_speed_s11/; sim_speed.py --tessellation compares).
+RENDER_SLICES = 16
+RENDER_STACKS = 10
+
 
 def _f(v) -> str:
     return " ".join(f"{float(x):.6g}" for x in np.ravel(v))
@@ -323,7 +332,7 @@ def build_mjcf(cfg: SceneConfig, distractor_names: list[str] | None = None) -> s
   <option timestep="{cfg.timestep:.8g}" cone="elliptic" impratio="10" integrator="implicitfast"/>
   <size memory="64M"/>
   <visual>
-    <quality shadowsize="0" offsamples="0"/>
+    <quality shadowsize="0" offsamples="0" numslices="{RENDER_SLICES}" numstacks="{RENDER_STACKS}"/>
     <global offwidth="1280" offheight="960"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.5 0.5 0.5" specular="0.05 0.05 0.05"/>
   </visual>

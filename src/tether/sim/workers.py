@@ -10,7 +10,9 @@ every dataset.
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Iterator
+import time
+from collections import deque
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -80,6 +82,48 @@ class SimWorkers:
         """(trial, (result, episode)) for trials 0..trials-1, as they finish."""
         for _, result in self.pool.imap("trial", [(cell, seed, t) for t in range(trials)]):
             yield result
+
+    def cell_trials(self, jobs: Sequence[tuple[EvalCell, int, int]]
+                    ) -> Iterator[tuple[int, int, tuple[TrialResult, Episode | None], float]]:
+        """(job, trial, (result, episode), seconds since the job's first trial started) for every
+        trial of every job ``(cell, seed, trials)``, as they finish.
+
+        A worker keeps to its cell while the cell has trials left (it builds each cell's world and
+        policy once); a free worker takes the first cell nobody works on, and when there is none it
+        helps with the cell that has the most trials left.
+        """
+        pending = [deque(range(n)) for _, _, n in jobs]
+        on: dict[int, int] = {}  # actor -> the job it works on
+        started: dict[int, float] = {}
+        pool = self.pool
+
+        def pick(actor: int) -> int | None:
+            mine = on.get(actor)
+            if mine is not None and pending[mine]:
+                return mine
+            taken = {j for a, j in on.items() if a != actor}
+            fresh = [j for j, left in enumerate(pending) if left and j not in taken]
+            if fresh:
+                return fresh[0]
+            most = max(range(len(jobs)), key=lambda j: len(pending[j]), default=None)
+            return most if most is not None and pending[most] else None
+
+        try:
+            while True:
+                for actor in pool.idle():
+                    j = pick(actor)
+                    if j is None:
+                        break
+                    cell, seed, _ = jobs[j]
+                    on[actor] = j
+                    started.setdefault(j, time.perf_counter())
+                    pool.submit(j, "trial", cell, seed, pending[j].popleft(), actor=actor)
+                if not pool.running:
+                    return
+                j, _, (trial, result) = pool.next()
+                yield j, trial, result, time.perf_counter() - started[j]
+        finally:
+            pool.drain()
 
     def rollouts(self, jobs: list[tuple[str, str, dict[str, Any]]]
                  ) -> Iterator[tuple[int, tuple[dict[str, Any], dict[str, bytes]]]]:
