@@ -35,7 +35,7 @@ from typing import Any
 from tether.cluster import cpu_seconds
 from tether.play.config import PlayConfig
 from tether.sim.demos import ensure_demos, ensure_demos_of
-from tether.sim.evaluation import evaluate_policy
+from tether.sim.evaluation import EvalResult, evaluate_cells, evaluate_policy, make_cell
 from tether.sim.play import sim_play_loop
 from tether.sim.tasks import TASK_NAMES
 from tether.sim.workers import SimWorkers, sim_workers
@@ -108,21 +108,32 @@ def part_table(out: Path, demos: Path, workers: int, trials: int, num: int) -> d
     pool = sim_workers(workers)
     cpu0, t0 = cpu_seconds(), time.perf_counter()
     w0 = pool.pool.call_all("usage") if pool is not None else []
+    t_ready = time.perf_counter()  # Ray started and every worker up (their imports done)
     cells = []
+
+    def done(task: str, res: EvalResult) -> None:
+        cells.append({"task": task, "successes": res.successes, "trials": res.trials,
+                      "results": [(r.trial, r.success, r.source, r.reason) for r in res.results]})
+        print(f"  table w{workers} {task}: {res.successes}/{res.trials}", flush=True)
+
     try:
-        for task in TASK_NAMES:
-            res = evaluate_policy(task, demos, trials=trials, seed=0, correspondence="sift", num_demos=num,
-                                  workers=pool)
-            cells.append({"task": task, "successes": res.successes, "trials": res.trials,
-                          "results": [(r.trial, r.success, r.source, r.reason) for r in res.results]})
-            print(f"  table w{workers} {task}: {res.successes}/{res.trials}", flush=True)
+        if pool is None:  # the sequential table: one cell after another
+            for task in TASK_NAMES:
+                done(task, evaluate_policy(task, demos, trials=trials, seed=0, correspondence="sift",
+                                           num_demos=num))
+        else:  # every cell at once, a worker keeping to its cell (policy_table.py --workers)
+            specs = [make_cell(t, demos, correspondence="sift", num_demos=num) for t in TASK_NAMES]
+            evaluate_cells(specs, pool, trials=trials, seed=0,
+                           done=lambda j, res, _span: done(TASK_NAMES[j], res))
+            cells.sort(key=lambda c: TASK_NAMES.index(c["task"]))
         w1 = pool.pool.call_all("usage") if pool is not None else []
     finally:
         if pool is not None:
             pool.close()
     t1, cpu1 = time.perf_counter(), cpu_seconds()
     n = trials * len(TASK_NAMES)
-    return {"workers": workers, "cells": cells, "wall_s": t1 - t0, "trials": n,
+    return {"workers": workers, "cells": cells, "wall_s": t1 - t0, "wall_from_ready_s": t1 - t_ready,
+            "trials": n,
             "driver_cpu_s_per_trial": (cpu1 - cpu0) / n,
             "worker_cpu_s_per_trial": sum(b - a for a, b in zip(w0, w1, strict=True)) / n}
 

@@ -3,6 +3,7 @@ a worker keeps to one cell, a free worker takes a cell nobody works on, and at t
 workers help with what is left. Fast and deterministic: jobs finish in the order they started."""
 
 from collections import deque
+from itertools import pairwise
 
 from tether.sim.workers import SimWorkers
 
@@ -53,7 +54,7 @@ def test_a_worker_keeps_to_its_cell_while_there_are_cells_for_everyone():
     cells_of = {a: [c for actor, c, _ in log if actor == a] for a in range(2)}
     # each worker runs whole cells one after another: it switches cells at most once per cell
     for seq in cells_of.values():
-        switches = sum(x != y for x, y in zip(seq, seq[1:]))
+        switches = sum(x != y for x, y in pairwise(seq))
         assert switches == len(set(seq)) - 1
     assert set(cells_of[0]).isdisjoint(cells_of[1])
 

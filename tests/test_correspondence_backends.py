@@ -137,6 +137,9 @@ def test_matcher_spec_names_settings():
     assert parse_matcher_spec("sift:coarse_color=none") == ("sift", {"coarse_color": None})
     with pytest.raises(ValueError, match="KEY=VALUE"):
         parse_matcher_spec("sift:gray")
+    m = make_matcher("sift:coarse_color=gray:refine_radius=2")  # what --correspondence takes
+    assert (m.config.coarse_color, m.config.refine_radius) == ("gray", 2)
+    assert make_matcher("sift:refine_radius=2", refine_radius=4).config.refine_radius == 4
 
 
 def test_sift_unchanged_points_map_to_themselves(pair, sift):

@@ -97,8 +97,13 @@ def make_matcher(name: str, *, truth: Any = None, **kwargs: Any) -> Matcher:
     """Build the matcher registered as ``name`` with backend-specific keyword arguments.
 
     ``truth`` (a world's privileged handle, e.g. ``SimWorld.truth``) reaches only privileged
-    matchers; a matcher that sees images alone is built without it.
+    matchers; a matcher that sees images alone is built without it. ``name`` may carry settings,
+    ``"sift:coarse_color=gray:refine_radius=2"`` (:func:`parse_matcher_spec`), so every
+    ``--correspondence`` option takes them; keyword arguments win over them.
     """
+    if ":" in name:
+        name, options = parse_matcher_spec(name)
+        kwargs = {**options, **kwargs}
     factory = _FACTORIES.get(name)
     if factory is None:
         known = ", ".join(sorted(_FACTORIES))

@@ -37,6 +37,8 @@ def play_rows(task: str) -> list[tuple[str, str, list[str], str]]:
 # (task, row, files, colour): each row pools its files' trials
 ROWS = [
     *play_rows(PTB),
+    (PTB, "the 60000-step play checkpoint executing 4 actions per chunk, not 8 (seeds 0-4)",
+     seeds(PTB, "dp-play2runs-warm60k-act4", S5), "C5"),
     (PTB, "dp-demos78, 30000 steps (seeds 0, 1, 2)", seeds(PTB, "dp-demos78-30k"), "C1"),
     (PTB, "dp-demos156 (78 + 78 scripted), 30000 steps (seeds 0, 1, 2)",
      seeds(PTB, "dp-demos156-30k"), "C3"),
