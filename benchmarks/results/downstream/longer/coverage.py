@@ -1,0 +1,72 @@
+"""Does the play data cover the evaluation's scenes? pineapple-table-bowl, from committed files only:
+
+    MUJOCO_GL=egl python benchmarks/results/downstream/longer/coverage.py
+
+Play layouts: the object positions before every successful pineapple-table-bowl attempt of the two
+vision play runs (`../../play_v11/vision_s{1,2}/play_log.jsonl.gz`, the simulator's record, read
+here only to describe the data). Evaluation layouts: trials 0-19 of eval seeds 0-4, laid out as
+`tether learn eval` lays them out. Success per trial: the 60000-step DP on play data and on 156
+scripted demos (`trials/`). Writes `coverage.json` and prints the table.
+"""
+
+import gzip
+import json
+from pathlib import Path
+
+import numpy as np
+
+from tether.sim.evaluation import trial_rng
+from tether.sim.world import SimWorld
+
+HERE = Path(__file__).parent
+TASK = "pineapple-table-bowl"
+play = []
+for run in ("vision_s1", "vision_s2"):
+    with gzip.open(HERE.parents[1] / "play_v11" / run / "play_log.jsonl.gz", "rt") as f:
+        for line in f:
+            r = json.loads(line)
+            if (r.get("act") or {}).get("task") == TASK and r["truth"]["success"]:
+                b = r["truth"]["before"]
+                play.append((*b["fruit"]["position"][:2], *b["container"]["position"][:2]))
+play_xy = np.array(play)
+world = SimWorld(render=False, cameras=[])
+ev = []
+for s in range(5):
+    for t in range(20):
+        world.truth.reset_scene(trial_rng(s, t), TASK)
+        p = world.truth.object_poses()
+        ev.append((*p["pineapple"].position[:2], *p["bowl"].position[:2]))
+world.close()
+ev_xy = np.array(ev)
+
+
+def outcomes(row: str) -> np.ndarray:
+    out = []
+    for s in range(5):
+        d = json.loads((HERE / "trials" / f"{TASK}-{row}-seed{s}.json").read_text())
+        out += [r["success"] for r in sorted(d["results"], key=lambda r: r["trial"])]
+    return np.array(out)
+
+
+rows = {"dp-play": outcomes("dp-play2runs-warm60k"), "dp-demos156": outcomes("dp-demos156-warm60k")}
+nearest = np.array([np.min(np.linalg.norm(play_xy - e, axis=1)) for e in ev_xy])
+spread = {name: {"play_mean": float(play_xy[:, i].mean()), "play_std": float(play_xy[:, i].std()),
+                 "eval_mean": float(ev_xy[:, i].mean()), "eval_std": float(ev_xy[:, i].std())}
+          for i, name in enumerate(("fruit_x", "fruit_y", "bowl_x", "bowl_y"))}
+bins = []
+print(f"play successes: {len(play_xy)}; evaluation trials: {len(ev_xy)}\n")
+print("| object, axis | play mean ± std (m) | evaluation mean ± std (m) |\n|---|---|---|")
+for k, v in spread.items():
+    print(f"| {k} | {v['play_mean']:.3f} ± {v['play_std']:.3f} | {v['eval_mean']:.3f} ± {v['eval_std']:.3f} |")
+print("\n| nearest play layout (fruit and bowl xy, m) | trials | DP on play | DP on 156 scripted demos |")
+print("|---|---|---|---|")
+for lo, hi in ((0.0, 0.04), (0.04, 0.06), (0.06, 1.0)):
+    m = (nearest >= lo) & (nearest < hi)
+    b = {"from_m": lo, "to_m": hi, "trials": int(m.sum()),
+         **{k: int(v[m].sum()) for k, v in rows.items()}}
+    bins.append(b)
+    print(f"| {lo:.2f}–{hi:.2f} | {m.sum()} | {b['dp-play']}/{m.sum()} = {rows['dp-play'][m].mean():.2f} | "
+          f"{b['dp-demos156']}/{m.sum()} = {rows['dp-demos156'][m].mean():.2f} |")
+(HERE / "coverage.json").write_text(json.dumps({"spread": spread, "bins": bins,
+                                                 "nearest_m": nearest.tolist(), "play_layouts": len(play_xy)},
+                                                indent=1))
