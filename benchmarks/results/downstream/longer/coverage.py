@@ -70,3 +70,26 @@ for lo, hi in ((0.0, 0.04), (0.04, 0.06), (0.06, 1.0)):
 (HERE / "coverage.json").write_text(json.dumps({"spread": spread, "bins": bins,
                                                  "nearest_m": nearest.tolist(), "play_layouts": len(play_xy)},
                                                 indent=1))
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), sharex=True, sharey=True)
+for ax, (name, ok) in zip(axes, rows.items(), strict=True):
+    for cols, label in (((0, 1), "pineapple"), ((2, 3), "bowl")):
+        ax.scatter(play_xy[:, cols[1]], play_xy[:, cols[0]], s=8, c="0.75", label=f"play: {label}")
+    for cols, marker in (((0, 1), "o"), ((2, 3), "s")):
+        ax.scatter(ev_xy[ok, cols[1]], ev_xy[ok, cols[0]], s=22, marker=marker, facecolors="none",
+                   edgecolors="tab:green")
+        ax.scatter(ev_xy[~ok, cols[1]], ev_xy[~ok, cols[0]], s=28, marker=marker, c="tab:red")
+    ax.set_title(f"{name}: {int(ok.sum())}/{len(ok)} (green: success, red: failure)")
+    ax.set_xlabel("y on the table (m)")
+    ax.invert_xaxis()
+axes[0].set_ylabel("x on the table (m)")
+axes[0].legend(loc="lower left", fontsize=8)
+fig.suptitle("pineapple-table-bowl: evaluation layouts (circles: pineapple, squares: bowl) "
+             "against the play successes' layouts (grey)")
+fig.tight_layout()
+fig.savefig(HERE / "coverage.png", dpi=110)
