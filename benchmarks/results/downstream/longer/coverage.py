@@ -57,8 +57,8 @@ bins = []
 print(f"play successes: {len(play_xy)}; evaluation trials: {len(ev_xy)}\n")
 print("| object, axis | play mean ± std (m) | evaluation mean ± std (m) |\n|---|---|---|")
 for k, v in spread.items():
-    play_s, eval_s = f"{v['play_mean']:.3f} ± {v['play_std']:.3f}", f"{v['eval_mean']:.3f} ± {v['eval_std']:.3f}"
-    print(f"| {k} | {play_s} | {eval_s} |")
+    play_s = f"{v['play_mean']:.3f} ± {v['play_std']:.3f}"
+    print(f"| {k} | {play_s} | {v['eval_mean']:.3f} ± {v['eval_std']:.3f} |")
 print("\n| nearest play layout (fruit and bowl xy, m) | trials | DP on play | DP on 156 scripted demos |")
 print("|---|---|---|---|")
 for lo, hi in ((0.0, 0.04), (0.04, 0.06), (0.06, 1.0)):
