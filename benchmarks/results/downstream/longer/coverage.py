@@ -1,16 +1,19 @@
-"""Does the play data cover the evaluation's scenes? pineapple-table-bowl, from committed files only:
+"""Does the play data cover the evaluation's scenes? From committed files only:
 
-    MUJOCO_GL=egl python benchmarks/results/downstream/longer/coverage.py
+    MUJOCO_GL=egl python benchmarks/results/downstream/longer/coverage.py [TASK]
 
-Play layouts: the object positions before every successful pineapple-table-bowl attempt of the two
+TASK: pineapple-table-bowl (default; the 60000-step rows) or bowl-table-shelf (the 30000-step rows).
+
+Play layouts: the object positions before every successful attempt at TASK of the two
 vision play runs (`../../play_v11/vision_s{1,2}/play_log.jsonl.gz`, the simulator's record, read
 here only to describe the data). Evaluation layouts: trials 0-19 of eval seeds 0-4, laid out as
-`tether learn eval` lays them out. Success per trial: the 60000-step DP on play data and on 156
-scripted demos (`trials/`). Writes `coverage.json` and prints the table.
+`tether learn eval` lays them out. Success per trial: the DP on play data and the DP on as many
+scripted demos, at the same budget (`trials/`). Writes `coverage[_TASK].json` and `.png`.
 """
 
 import gzip
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +22,10 @@ from tether.sim.evaluation import trial_rng
 from tether.sim.world import SimWorld
 
 HERE = Path(__file__).parent
-TASK = "pineapple-table-bowl"
+TASK = sys.argv[1] if len(sys.argv) > 1 else "pineapple-table-bowl"
+ROWS = {"pineapple-table-bowl": {"dp-play": "dp-play2runs-warm60k", "dp-demos156": "dp-demos156-warm60k"},
+        "bowl-table-shelf": {"dp-play": "dp-play2runs-30k", "dp-demos171": "dp-demos171-30k"}}[TASK]
+SUFFIX = "" if TASK == "pineapple-table-bowl" else f"_{TASK}"
 play = []
 for run in ("vision_s1", "vision_s2"):
     with gzip.open(HERE.parents[1] / "play_v11" / run / "play_log.jsonl.gz", "rt") as f:
@@ -48,7 +54,8 @@ def outcomes(row: str) -> np.ndarray:
     return np.array(out)
 
 
-rows = {"dp-play": outcomes("dp-play2runs-warm60k"), "dp-demos156": outcomes("dp-demos156-warm60k")}
+rows = {name: outcomes(row) for name, row in ROWS.items()}
+demo_name = next(k for k in rows if k != "dp-play")
 nearest = np.array([np.min(np.linalg.norm(play_xy - e, axis=1)) for e in ev_xy])
 spread = {name: {"play_mean": float(play_xy[:, i].mean()), "play_std": float(play_xy[:, i].std()),
                  "eval_mean": float(ev_xy[:, i].mean()), "eval_std": float(ev_xy[:, i].std())}
@@ -59,7 +66,7 @@ print("| object, axis | play mean ± std (m) | evaluation mean ± std (m) |\n|--
 for k, v in spread.items():
     play_s = f"{v['play_mean']:.3f} ± {v['play_std']:.3f}"
     print(f"| {k} | {play_s} | {v['eval_mean']:.3f} ± {v['eval_std']:.3f} |")
-print("\n| nearest play layout (fruit and bowl xy, m) | trials | DP on play | DP on 156 scripted demos |")
+print(f"\n| nearest play layout (fruit and bowl xy, m) | trials | DP on play | {demo_name} |")
 print("|---|---|---|---|")
 for lo, hi in ((0.0, 0.04), (0.04, 0.06), (0.06, 1.0)):
     m = (nearest >= lo) & (nearest < hi)
@@ -67,8 +74,8 @@ for lo, hi in ((0.0, 0.04), (0.04, 0.06), (0.06, 1.0)):
          **{k: int(v[m].sum()) for k, v in rows.items()}}
     bins.append(b)
     print(f"| {lo:.2f}–{hi:.2f} | {m.sum()} | {b['dp-play']}/{m.sum()} = {rows['dp-play'][m].mean():.2f} | "
-          f"{b['dp-demos156']}/{m.sum()} = {rows['dp-demos156'][m].mean():.2f} |")
-(HERE / "coverage.json").write_text(json.dumps({"spread": spread, "bins": bins,
+          f"{b[demo_name]}/{m.sum()} = {rows[demo_name][m].mean():.2f} |")
+(HERE / f"coverage{SUFFIX}.json").write_text(json.dumps({"spread": spread, "bins": bins,
                                                  "nearest_m": nearest.tolist(), "play_layouts": len(play_xy)},
                                                 indent=1))
 
@@ -90,7 +97,7 @@ for ax, (name, ok) in zip(axes, rows.items(), strict=True):
     ax.invert_xaxis()
 axes[0].set_ylabel("x on the table (m)")
 axes[0].legend(loc="lower left", fontsize=8)
-fig.suptitle("pineapple-table-bowl: evaluation layouts (circles: pineapple, squares: bowl) "
+fig.suptitle(f"{TASK}: evaluation layouts (circles: pineapple, squares: bowl) "
              "against the play successes' layouts (grey)")
 fig.tight_layout()
-fig.savefig(HERE / "coverage.png", dpi=110)
+fig.savefig(HERE / f"coverage{SUFFIX}.png", dpi=110)
