@@ -54,6 +54,7 @@ ROWS = [
     (PTB, "dp-demos10, 12000 steps (seed 0)", [f"{PTB}-dp-demos10-12k.json"], "C2"),
     (PTB, "tether, 10 demos (seed 0)", [f"{PTB}-tether-seed0.json"], "C7"),
     *play_rows(BTS),
+    (BTS, "dp-demos171 (85 + 86 scripted), 30000 steps (seeds 0-4)", seeds(BTS, "dp-demos171-30k", S5), "C3"),
     (BTS, "tether, 10 demos (seed 0)", [f"{BTS}-tether-seed0.json"], "C7"),
 ]
 
