@@ -40,7 +40,7 @@ import numpy as np
 
 from tether.correspondence.base import Matcher, View
 from tether.correspondence.feature_cache import FeatureCache
-from tether.correspondence.registry import make_matcher, parse_matcher_spec
+from tether.correspondence.registry import make_matcher
 from tether.geometry import triangulate_midpoint
 from tether.rotations import quat_multiply
 from tether.sim.config import load_config
@@ -89,8 +89,7 @@ class Bench:
             if b == "oracle":  # privileged: built per world, with that world's truth
                 continue
             try:
-                name, options = parse_matcher_spec(b)  # sift:coarse_color=gray compares settings
-                m = make_matcher(name, **options)
+                m = make_matcher(b)  # a name may carry settings: sift:coarse_color=gray
             except Exception as exc:  # a missing extra or missing weights: say so in the table
                 self.notes[b] = f"skipped: {exc}"
                 continue

@@ -105,8 +105,7 @@ def main() -> None:
     world = SimWorld(cameras=["left", "right"])
     cache = FeatureCache(args.feature_cache) if args.feature_cache is not None else None
     cached_before = len(list(args.feature_cache.rglob("*.npz"))) if args.feature_cache is not None else 0
-    name, options = parse_matcher_spec(args.backend)  # sift:coarse_color=gray, ...
-    policy = TetherPolicy(demos, make_matcher(name, truth=world.truth, **options), PolicyConfig(),
+    policy = TetherPolicy(demos, make_matcher(args.backend, truth=world.truth), PolicyConfig(),
                           feature_cache=cache)
     rows = []
     for i in range(args.scenes):
@@ -134,6 +133,7 @@ def main() -> None:
     print(f"\nloading {len(demos)} summaries: {load_s:.2f} s; load average at start "
           f"{[round(x, 2) for x in load_start]}, at end {[round(x, 2) for x in load_end]}")
     args.out.mkdir(parents=True, exist_ok=True)
+    name = parse_matcher_spec(args.backend)[0]  # settings go in the JSON, not the file name
     path = args.out / f"policy_latency_{name}{'_' + args.tag if args.tag else ''}.json"
     path.write_text(json.dumps({
         "backend": args.backend, "task": args.task, "num_demos": len(demos), "code": _code_version(),

@@ -27,12 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from tether.correspondence.registry import parse_matcher_spec
 from tether.play.stats import wilson
 from tether.sim.challenge import CHALLENGE_TASK_NAMES, is_challenge
 from tether.sim.demos import ensure_demos, ensure_demos_of
 from tether.sim.evaluation import (
-    EvalCell,
     EvalResult,
     evaluate_cells,
     evaluate_policy,
@@ -167,10 +165,11 @@ def run(args: argparse.Namespace, pool: SimWorkers | None) -> None:
             else:
                 todo.append((policy, backend, k, task, variant))
 
-    def eval_cell(policy: str, backend: str, k: int, task: str, variant: str | None) -> EvalCell:
-        name, options = parse_matcher_spec(backend if backend != "none" else "oracle")
-        return make_cell(task, demos_for(demos, task), policy=policy, correspondence=name,
-                         matcher_kwargs=options, num_demos=k, variant=variant, cross_view=args.cross_view)
+    def cell_kwargs(policy: str, backend: str, k: int, task: str, variant: str | None) -> dict:
+        """What a cell runs, as :func:`evaluate_policy` and :func:`make_cell` take it."""
+        return {"task": task, "demos": demos_for(demos, task), "policy": policy, "num_demos": k,
+                "variant": variant, "correspondence": backend if backend != "none" else "oracle",
+                "cross_view": args.cross_view}
 
     def finished(which: tuple[str, str, int, str, str | None], res: EvalResult, wall_s: float) -> None:
         policy, backend, k, task, variant = which
@@ -178,7 +177,6 @@ def run(args: argparse.Namespace, pool: SimWorkers | None) -> None:
                  "ci95": wilson(res.successes, res.trials), "seed": args.seed, "commit": code,
                  "wall_s": wall_s, "failures": [r.reason for r in res.results if not r.success],
                  "trials_log": res.to_dict()["results"]}
-        entry["correspondence"] = backend  # with its settings (sift:coarse_color=gray)
         if policy == "pose-oracle":
             entry["correspondence"] = "none"
         results.append(entry)
@@ -197,16 +195,13 @@ def run(args: argparse.Namespace, pool: SimWorkers | None) -> None:
             if task not in ready:  # demos are recorded (when missing) just before a task's first cell
                 record_missing(demos, [task], 10)
                 ready.add(task)
-            policy, backend, k, _, variant = which
-            name, options = parse_matcher_spec(backend if backend != "none" else "oracle")
             t0 = time.perf_counter()
-            res = evaluate_policy(task, demos_for(demos, task), trials=args.trials, seed=args.seed,
-                                  policy=policy, correspondence=name, matcher_kwargs=options,
-                                  num_demos=k, variant=variant, cross_view=args.cross_view)
+            res = evaluate_policy(trials=args.trials, seed=args.seed, **cell_kwargs(*which))
             finished(which, res, time.perf_counter() - t0)
     else:  # every cell at once: a worker keeps to a cell (its world, policy and demo features)
         record_missing(demos, list(dict.fromkeys(w[3] for w in todo)), 10, pool)
-        evaluate_cells([eval_cell(*which) for which in todo], pool, trials=args.trials, seed=args.seed,
+        cells = [make_cell(**cell_kwargs(*which)) for which in todo]
+        evaluate_cells(cells, pool, trials=args.trials, seed=args.seed,
                        done=lambda j, res, span: finished(todo[j], res, span))
         order = {which: i for i, which in enumerate((*r, t, v) for r in rows for t, v in cols)}
         results.sort(key=lambda e: order.get(_which(e), -1))  # table order, not the finishing order
@@ -215,8 +210,8 @@ def run(args: argparse.Namespace, pool: SimWorkers | None) -> None:
     print("\n| policy | correspondence | demos | " + " | ".join(header) + " |")
     print("|---" * (3 + len(cols)) + "|")
     for policy, backend, k in rows:
-        cells = [f"{cell[(policy, backend, k, t, v)]:.2f}" for t, v in cols]
-        print(f"| {policy} | {backend} | {k} | " + " | ".join(cells) + " |")
+        shown = [f"{cell[(policy, backend, k, t, v)]:.2f}" for t, v in cols]
+        print(f"| {policy} | {backend} | {k} | " + " | ".join(shown) + " |")
     lat = [r["latency"] for r in results if r["policy"] == "tether" and r["num_demos"] == 10]
     if lat:
         keys = ("matching", "triangulation", "warping")
