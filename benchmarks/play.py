@@ -50,6 +50,8 @@ def main() -> None:
     ap.add_argument("--evaluator", default=None)
     ap.add_argument("--detector", default=None)
     ap.add_argument("--results", type=Path, default=None, help="copy report + raw log here")
+    ap.add_argument("--spread-dropoffs", action="store_true",
+                    help="set objects down on the table/shelf at spots spread over the demos' spots")
     ap.add_argument("--workers", type=int, default=1, help="worlds at once on Ray (1: this process)")
     ap.add_argument("--address", default=None, help="Ray cluster: auto or ray://HOST:10001")
     args = ap.parse_args()
@@ -59,7 +61,7 @@ def main() -> None:
                      correspondence=args.correspondence, planner=args.planner or stack["planner"],
                      fallback_planner=None if fallback == "none" else fallback,
                      evaluator=args.evaluator or stack["evaluator"],
-                     detector=args.detector or stack["detector"])
+                     detector=args.detector or stack["detector"], spread_dropoffs=args.spread_dropoffs)
     t0 = time.perf_counter()
 
     def show(r, s) -> None:

@@ -273,3 +273,25 @@ def test_play_that_sees_for_itself(setup, tmp_path):
         assert r.truth is not None and r.truth.before is not None  # scored, never steering
         if r.executed:
             assert r.judge.judge == "vision" and isinstance(r.verdict, bool)
+
+
+def test_spread_dropoffs_set_the_object_down_where_play_chose(setup, tmp_path):
+    """Placements on the table go to play's chosen spots (inside the demos' box, recorded, read
+    back), and the simulator finds the object there."""
+    import numpy as np
+
+    demos, lib = setup
+    cfg = _config(tmp_path, demos, lib, 4, spread_dropoffs=True)
+    loop, _ = _run(cfg)
+    region = loop.runner._dropoff_region("pineapple-bowl-table")
+    recs = read_log(tmp_path / LOG_NAME)
+    placed = [r for r in recs if r.executed and r.task == "pineapple-bowl-table"]
+    assert placed and region is not None
+    for r in placed:
+        spot = np.array(r.act.place_at)
+        assert isinstance(r.act.place_at, tuple) and np.all(spot >= region.lo) and np.all(spot <= region.hi)
+        if r.truth.success:
+            fruit = np.array(r.truth.scene["pineapple"]["position"][:2])
+            assert np.linalg.norm(fruit - spot) < 0.04
+    others = [r for r in recs if r.act is not None and r.task == "pineapple-table-bowl"]
+    assert all(r.act.place_at is None for r in others)  # into a container: the demo's own drop-off

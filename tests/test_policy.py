@@ -285,3 +285,25 @@ def test_only_privileged_policies_receive_the_truth_handle():
             _FACTORIES.pop(n, None)
             NEEDS_MATCHER.discard(n)
             PRIVILEGED.discard(n)
+
+
+def test_place_at_moves_the_drop_off_and_skips_the_demo_spot_check(monkeypatch):
+    import dataclasses
+
+    import tether.policies.tether as tp
+    from tether.dropoff import DropoffConfig
+    from tether.policies import PolicyConfig
+
+    demo = dataclasses.replace(_demo(0, W0), final_images={c: IMG for c in CAMS})
+    cfg = PolicyConfig(dropoff=DropoffConfig(enabled=True))
+    policy = TetherPolicy([demo], ScriptedMatcher({0: W0}), cfg)
+    monkeypatch.setattr(tp, "check_dropoffs", lambda *a: "occupied")
+    with pytest.raises(NoFeasibleDemoError, match="occupied"):
+        policy.plan(OBS)  # the demo's own spot is checked ...
+    spot = np.array([0.46, 0.12])
+    plan = policy.plan(OBS, place_at=spot)  # ... a chosen spot is the caller's to check
+    np.testing.assert_allclose(plan.targets[0], W0[0], atol=1e-6)  # the grasp stays
+    np.testing.assert_allclose(plan.targets[1], [*spot, W0[1, 2]], atol=1e-6)
+    np.testing.assert_allclose(plan.actions[plan.waypoint_idx[1], :3], plan.targets[1], atol=1e-6)
+    shift = np.r_[spot - W0[1, :2], 0.0]
+    np.testing.assert_allclose(plan.actions[-1, :3], demo.actions[-1, :3] + shift, atol=1e-6)

@@ -35,6 +35,21 @@ def test_layout_is_optional_and_keeps_its_order():
     assert [s.name for s in layout.surfaces] == ["table", "shelf"] and layout.surfaces[1].x == (0.75, 0.95)
 
 
+ZONE = {"surface": "table", "role": "container", "x": [0.35, 0.55], "y": [-0.35, -0.2]}
+
+
+def test_play_zones_parse_and_round_trip():
+    from tether.robot.play import layout_from_json, layout_to_json
+
+    d = _example()
+    d["layout"]["zones"] = [ZONE]
+    layout = parse_cell_config(d).layout
+    assert layout.zone("table", "container").x == (0.35, 0.55) and layout.zone("table", "fruit") is None
+    assert layout_from_json(layout_to_json(layout)) == layout
+    d = _example()
+    assert parse_cell_config(d).layout.zones == ()
+
+
 def _surface(d: dict, **changes) -> None:
     d["layout"]["surfaces"][0].update(changes)
 
@@ -74,6 +89,14 @@ def _surface(d: dict, **changes) -> None:
         (lambda d: d["layout"].pop("reach_x"), "layout.reach_x: missing required field"),
         (lambda d: d["layout"].__setitem__("container_floor", -0.01), "layout.container_floor: must be >= 0"),
         (lambda d: d["layout"].__setitem__("reach", 1), "layout.reach: unknown field"),
+        (lambda d: d["layout"].__setitem__("zones", [{**ZONE, "surface": "bench"}]),
+         "layout.zones[0].surface: no surface named 'bench'"),
+        (lambda d: d["layout"].__setitem__("zones", [{**ZONE, "x": [0.35, 1.5]}]),
+         "layout.zones[0]: x [0.35, 1.5], y [-0.35, -0.2] reaches beyond the table's extent"),
+        (lambda d: d["layout"].__setitem__("zones", [ZONE, ZONE]),
+         "layout.zones[1]: a second zone for the container on the table"),
+        (lambda d: d["layout"].__setitem__("zones", [{**ZONE, "colour": 1}]),
+         "layout.zones[0].colour: unknown"),
     ],
 )
 def test_bad_fields_are_named(mutate, message):

@@ -310,6 +310,10 @@ def play_cmd(
     library: Annotated[Path | None, typer.Option("--library", help="Task library (TOML).")] = None,
     grow: Annotated[bool, typer.Option(
         "--grow/--no-grow", help="Let play successes join the demo library.")] = _PLAY.add_successes,
+    spread: Annotated[bool, typer.Option(
+        "--spread-dropoffs/--demo-dropoffs", help="Set objects down on a fixed surface at spots spread over "
+        "the demos' drop-off spots, clear of the other objects (vision), or at each warped demo's own spot.")
+    ] = _PLAY.spread_dropoffs,
     allow_changed: Annotated[bool, typer.Option(
         "--allow-changed", help="Resume even though settings differ from the run's saved ones.")] = False,
     planner_option: Annotated[list[str] | None, typer.Option(
@@ -365,7 +369,7 @@ def play_cmd(
                          fallback_planner=None if fallback_planner in (None, "none") else fallback_planner,
                          evaluator=evaluator, detector=detector, correspondence=correspondence, demos=demos,
                          demos_per_task=demos_per_task, top_k=top_k, add_successes=grow, library=library,
-                         planner_options={**(vlm if planner in VLM_BACKENDS else {}),
+                         spread_dropoffs=spread, planner_options={**(vlm if planner in VLM_BACKENDS else {}),
                                           **_options(planner_option)},
                          evaluator_options={**(vlm if evaluator in VLM_BACKENDS else {}),
                                             **_options(evaluator_option)})

@@ -41,6 +41,12 @@ def release_waypoints(actions: NDArray[np.float64], waypoint_idx: NDArray[np.int
     return [t for t, i in enumerate(waypoint_idx) if 0 < i < len(g) and g[i - 1] >= 0.5 > g[i]]
 
 
+def grasp_waypoints(actions: NDArray[np.float64], waypoint_idx: NDArray[np.int64]) -> list[int]:
+    """Positions in ``waypoint_idx`` where the gripper closes (open before, closed from there)."""
+    g = actions[:, 7]
+    return [t for t, i in enumerate(waypoint_idx) if 0 < i < len(g) and g[i - 1] < 0.5 <= g[i]]
+
+
 def disc(shape: tuple[int, int], center: NDArray[np.float64], radius: float) -> BoolArray:
     h, w = shape
     v, u = np.ogrid[:h, :w]
@@ -81,3 +87,22 @@ def check_dropoffs(
             seen = ", ".join(f"{c} {s:.0%}" for c, s in shares.items())
             return f"drop-off at waypoint {t} is occupied (changed since the demo: {seen})"
     return None
+
+
+def shift_dropoff(targets: NDArray[np.float64], release: list[int], place_at: NDArray[np.float64]
+                  ) -> NDArray[np.float64]:
+    """Target waypoints with the drop-off moved to ``place_at`` (x, y) on the same surface.
+
+    Every waypoint from the first release on moves by the same horizontal offset, so the set-down,
+    the release and the retreat keep their shape and height; warping then blends the carry from
+    the grasp (not moved) to the new spot. Without a release the targets are returned unchanged.
+    """
+    out = np.array(targets, float, copy=True)
+    if not release:
+        return out
+    xy = np.asarray(place_at, float).ravel()
+    if xy.shape != (2,) or not np.all(np.isfinite(xy)):
+        raise ValueError(f"place_at must be a finite (x, y), got {place_at!r}")
+    first = min(release)
+    out[first:, :2] += xy - out[first, :2]
+    return out

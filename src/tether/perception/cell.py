@@ -30,15 +30,29 @@ class Surface:
 
 
 @dataclass(frozen=True)
+class Zone:
+    """Where play may set one role's object down on a surface (its centre; base frame, m)."""
+
+    surface: str
+    role: str
+    x: tuple[float, float]
+    y: tuple[float, float]
+
+
+@dataclass(frozen=True)
 class CellLayout:
     surfaces: tuple[Surface, ...]  # the lowest first; the first is the table
     reach_x: tuple[float, float]  # where tasks still reach on the table
     reach_y: tuple[float, float]
     container_floor: float = 0.01  # m: a fruit in the container rests this far above its base
+    zones: tuple[Zone, ...] = ()  # optional play areas per surface and role (spread drop-offs)
 
     @property
     def table(self) -> Surface:
         return self.surfaces[0]
+
+    def zone(self, surface: str, role: str) -> Zone | None:
+        return next((z for z in self.zones if (z.surface, z.role) == (surface, role)), None)
 
     def in_reach(self, xy: NDArray[np.float64]) -> bool:
         return bool(self.reach_x[0] <= xy[0] <= self.reach_x[1]

@@ -63,7 +63,7 @@ class RoleShape:
     height: float  # top above its surface when standing, as the hull has it (m)
     radius: float  # half its horizontal extent, as the hull has it (m)
     aspect: float  # its silhouette's height over width (the smaller of the two views)
-    flare: float  # its silhouette's top-third width over its bottom-third width (the smaller)
+    flare: float  # its silhouette's top-third width over its bottom-third width (the larger)
 
     @property
     def tall(self) -> bool:
@@ -155,11 +155,14 @@ class SceneEstimator:
         return cls(setup, colours, shapes, cfg, grid=probe.grid)
 
     def _silhouettes(self, role: str) -> tuple[float, float] | None:
-        """(aspect, flare) of the role's last masks: the smaller of the two views' values."""
+        """(aspect, flare) of the role's last masks: the smaller aspect of the two views, and the
+        larger flare. A camera that looks steeply down into a near bowl sees its rim as an ellipse,
+        no wider at the top (flare 0.9 against 1.4 in the other view, measured at the zone's corner
+        by the right camera); turned over, a bowl is narrower at the top in both views."""
         sils = [silhouette(m) for m in self.last_masks.get(role, {}).values()]
         if not sils or any(s is None for s in sils):
             return None
-        return min(s.aspect for s in sils if s), min(s.flare for s in sils if s)
+        return min(s.aspect for s in sils if s), max(s.flare for s in sils if s)
 
     # --- estimation --------------------------------------------------------------------------
 

@@ -39,6 +39,9 @@ class PlayConfig:
     # adds its placement error to the next, so warping warped rollouts drifts (measured: release
     # offsets from the bowl's axis grew from 3.8 to 5.8 cm at the 90th percentile by generation 5)
     add_successes: bool = False
+    # set objects down on a fixed surface at spots spread over the demos' drop-off spots, clear of
+    # the other objects vision sees (tether.play.spread), instead of each warped demo's own spot
+    spread_dropoffs: bool = False
     save_infeasible_views: bool = True  # PNGs of the scene when no demo fits, under out/infeasible/
     library: Path | None = None
     planner_options: dict[str, Any] = field(default_factory=dict)

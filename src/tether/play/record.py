@@ -60,6 +60,7 @@ class ActStep:
     executed: bool = False
     aborted: bool = False
     views: tuple[str, ...] = ()  # saved pictures of an infeasible scene
+    place_at: tuple[float, float] | None = None  # where play chose to set the object down (spread drop-offs)
     decision_s: float = 0.0
     execute_s: float = 0.0  # wall-clock of the rollout
 
@@ -172,13 +173,15 @@ class AttemptRecord:
 T = TypeVar("T")
 
 
+_TUPLES = ("tasks", "candidates", "views", "retries", "place_at")
+
+
 def _load(cls: type[T], d: dict[str, Any]) -> T:
     names = {f.name: f for f in fields(cls)}  # type: ignore[arg-type]
     unknown = set(d) - set(names)
     if unknown:
         raise PlayLogError(f"{cls.__name__}: unknown fields {sorted(unknown)}")
-    kw = {k: tuple(v) if isinstance(v, list) and k in ("tasks", "candidates", "views", "retries") else v
-          for k, v in d.items()}
+    kw = {k: tuple(v) if isinstance(v, list) and k in _TUPLES else v for k, v in d.items()}
     try:
         return cls(**kw)
     except TypeError as exc:

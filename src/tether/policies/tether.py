@@ -3,8 +3,10 @@
 For each candidate demo the keypoints of its initial left/right images are matched into the
 current left/right images, triangulated into target waypoints W̃, and checked (ray gap, workspace,
 optional cross-view consistency, drop-off). Among the feasible demos the one whose waypoints
-moved least, score = Σ‖W − W̃‖, is warped onto W̃ and re-timed. The plan comes with diagnostics
-for every demo. It sees an :class:`~tether.world.Observation` and nothing else of the world.
+moved least, score = Σ‖W − W̃‖, is warped onto W̃ and re-timed. A caller may move a placement
+on a fixed surface elsewhere on it (``place_at``: the waypoints from the release on shift there,
+and the demo's own drop-off spot needs no check). The plan comes with diagnostics for every demo.
+It sees an :class:`~tether.world.Observation` and nothing else of the world.
 """
 
 from __future__ import annotations
@@ -14,11 +16,11 @@ from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from tether.correspondence.base import Matcher, MatchResult, View
 from tether.correspondence.feature_cache import FeatureCache
-from tether.dropoff import check_dropoffs, release_waypoints
+from tether.dropoff import check_dropoffs, release_waypoints, shift_dropoff
 from tether.errors import TetherError
 from tether.geometry import triangulate_midpoint
 from tether.policies.base import DemoDiagnostics, NoFeasibleDemoError, Plan, PolicyConfig
@@ -102,7 +104,7 @@ class TetherPolicy:
         return [{c: per_cam[c][i] for c in cams} for i in range(len(pool))]
 
     def _assess(self, d: DemoSummary, obs: dict[str, View], clock: dict[str, float],
-                matches: dict[str, MatchResult]) -> DemoDiagnostics:
+                matches: dict[str, MatchResult], check_dropoff: bool = True) -> DemoDiagnostics:
         cfg = self.config
         a, b = cfg.cameras
         t1 = time.perf_counter()
@@ -119,7 +121,7 @@ class TetherPolicy:
                 reason = f"low-confidence match in the {low[0]} view"
         if reason is None:
             reason = check_workspace(targets, cfg.limits, "target waypoint")
-        if reason is None and cfg.dropoff.enabled and d.final_images is not None:
+        if reason is None and check_dropoff and cfg.dropoff.enabled and d.final_images is not None:
             reason = check_dropoffs(
                 d.waypoints, release_waypoints(d.actions, d.waypoint_idx),
                 d.images, d.final_images, {c: obs[c].image for c in (a, b)},
@@ -147,9 +149,13 @@ class TetherPolicy:
         demo_distance, demo_offset = self._demo_cross[d.episode]
         return check_cross_view(demo_distance, scene, np.abs(offset - demo_offset), self.config.limits)
 
-    def assess(self, observation: Observation, candidates: Sequence[int] | None = None
-               ) -> tuple[list[DemoDiagnostics], dict[str, float]]:
-        """Diagnostics of every (candidate) demo against the observation, in demo order."""
+    def assess(self, observation: Observation, candidates: Sequence[int] | None = None,
+               place_at: ArrayLike | None = None) -> tuple[list[DemoDiagnostics], dict[str, float]]:
+        """Diagnostics of every (candidate) demo against the observation, in demo order.
+
+        With ``place_at`` (the plan will set the object down there) the demo's own drop-off spot
+        is not checked: the caller chose a free spot instead.
+        """
         obs = self.views(observation)
         pool = self.demos if candidates is None else [d for d in self.demos if d.episode in set(candidates)]
         if not pool:
@@ -158,13 +164,16 @@ class TetherPolicy:
         t0 = time.perf_counter()
         matches = self._match_all(pool, obs)
         clock["matching"] += time.perf_counter() - t0
-        return [self._assess(d, obs, clock, m) for d, m in zip(pool, matches, strict=True)], clock
+        return [self._assess(d, obs, clock, m, place_at is None)
+                for d, m in zip(pool, matches, strict=True)], clock
 
     def plan(self, observation: Observation, candidates: Sequence[int] | None = None,
-             diagnostics: Sequence[DemoDiagnostics] | None = None) -> Plan:
+             diagnostics: Sequence[DemoDiagnostics] | None = None, place_at: ArrayLike | None = None) -> Plan:
         """The warped plan from the best feasible demo; raises :class:`NoFeasibleDemoError`.
 
-        ``diagnostics`` from an earlier :meth:`assess` of the same observation skip the matching.
+        ``diagnostics`` from an earlier :meth:`assess` of the same observation skip the matching
+        (assessed with the same ``place_at``). ``place_at`` (x, y) moves the drop-off there: the
+        waypoints from the demo's first release on shift horizontally by one offset.
         A warped plan that breaks a limit (workspace, speed) marks its demo infeasible and the next
         best is warped; the plan keeps every demo's diagnostics and the time all of it took.
         """
@@ -172,7 +181,7 @@ class TetherPolicy:
             diags = list(diagnostics)
             clock = {"matching": 0.0, "triangulation": 0.0, "warping": 0.0}
         else:
-            diags, clock = self.assess(observation, candidates)
+            diags, clock = self.assess(observation, candidates, place_at)
         feasible = sorted((g for g in diags if g.feasible), key=lambda g: g.score)
         if not feasible:
             reasons = "; ".join(f"demo {g.episode}: {g.reason}" for g in diags[:3])
@@ -180,13 +189,17 @@ class TetherPolicy:
         reason = ""
         for best in feasible:
             demo = next(d for d in self.demos if d.episode == best.episode)
+            targets = best.targets
+            if place_at is not None:
+                targets = shift_dropoff(targets, release_waypoints(demo.actions, demo.waypoint_idx),
+                                        np.asarray(place_at, float))
             t0 = time.perf_counter()
-            res = warp_trajectory(demo.actions, demo.waypoint_idx, best.targets, retime=self.config.retime)
+            res = warp_trajectory(demo.actions, demo.waypoint_idx, targets, retime=self.config.retime)
             clock["warping"] += time.perf_counter() - t0
             why = check_workspace(res.actions[:, :3], self.config.limits) or check_speed(
                 res.actions[:, :3], self.config.control_hz, self.config.limits)
             if why is None:
-                return Plan(res.actions, best.episode, res.waypoint_idx, best.targets, diags, clock)
+                return Plan(res.actions, best.episode, res.waypoint_idx, targets, diags, clock)
             best.feasible, best.reason, best.score = False, why, np.inf
             reason = why
         raise NoFeasibleDemoError(f"no safe plan ({reason})", diags)

@@ -26,7 +26,7 @@ from tether.config_fields import table as _table
 from tether.config_fields import unknown as _unknown
 from tether.config_fields import vector as _vec
 from tether.errors import ConfigError
-from tether.perception.cell import CellLayout, Surface
+from tether.perception.cell import CellLayout, Surface, Zone
 from tether.world import Workspace
 
 CAMERA_DRIVERS = ("realsense", "opencv")
@@ -135,10 +135,10 @@ def _path(v: Any, base: Path, what: str) -> Path:
 
 
 def _parse_layout(d: dict[str, Any], workspace: Workspace) -> CellLayout:
-    """The ``[layout]`` section: the surfaces things stand on (the table first, lowest first) and
-    the box on the table the tasks still reach, all inside the workspace."""
+    """The ``[layout]`` section: the surfaces things stand on (the table first, lowest first), the
+    box on the table the tasks still reach, all inside the workspace, and optional play zones."""
     p = "layout"
-    _unknown(d, {"surfaces", "reach_x", "reach_y", "container_floor"}, p)
+    _unknown(d, {"surfaces", "reach_x", "reach_y", "container_floor", "zones"}, p)
     raw = _req(d, "surfaces", p)
     if not isinstance(raw, list) or not raw:
         raise ConfigError(f"{p}.surfaces: must be a non-empty list of tables ([[layout.surfaces]]), "
@@ -173,7 +173,34 @@ def _parse_layout(d: dict[str, Any], workspace: Workspace) -> CellLayout:
                               f"[{lo[axis]}, {hi[axis]}] (workspace.min/max[{axis}])")
         reach.append(r)
     floor = _num(d.get("container_floor", 0.01), f"{p}.container_floor", lo=0.0)
-    return CellLayout(tuple(surfaces), reach[0], reach[1], container_floor=floor)
+    return CellLayout(tuple(surfaces), reach[0], reach[1], container_floor=floor,
+                      zones=_parse_zones(d.get("zones", []), surfaces))
+
+
+def _parse_zones(raw: Any, surfaces: list[Surface]) -> tuple[Zone, ...]:
+    """``[[layout.zones]]``: where play may set a role's object down on a surface (its centre)."""
+    p = "layout.zones"
+    if not isinstance(raw, list):
+        raise ConfigError(f"{p}: must be a list of tables ([[layout.zones]]), got {raw!r}")
+    zones: list[Zone] = []
+    for i, z in enumerate(raw):
+        zp = f"{p}[{i}]"
+        z = _table(z, zp)
+        _unknown(z, {"surface", "role", "x", "y"}, zp)
+        name, role = _req(z, "surface", zp), _req(z, "role", zp)
+        surface = next((s for s in surfaces if s.name == name), None)
+        if surface is None:
+            raise ConfigError(f"{zp}.surface: no surface named {name!r} (have {[s.name for s in surfaces]})")
+        if not isinstance(role, str) or not role:
+            raise ConfigError(f"{zp}.role: must be a role such as 'fruit' or 'container', got {role!r}")
+        if any((o.surface, o.role) == (name, role) for o in zones):
+            raise ConfigError(f"{zp}: a second zone for the {role} on the {name}")
+        x, y = _interval(_req(z, "x", zp), f"{zp}.x"), _interval(_req(z, "y", zp), f"{zp}.y")
+        if not (surface.contains(np.array([x[0], y[0]])) and surface.contains(np.array([x[1], y[1]]))):
+            raise ConfigError(f"{zp}: x {list(x)}, y {list(y)} reaches beyond the {name}'s extent "
+                              f"x {list(surface.x)}, y {list(surface.y)}")
+        zones.append(Zone(name, role, x, y))
+    return tuple(zones)
 
 
 def _parse_gripper(d: dict[str, Any]) -> GripperConfig:
@@ -436,6 +463,12 @@ name = "table"
 z = 0.0
 x = [0.2, 1.0]
 y = [-0.6, 0.6]
+
+# [[layout.zones]]             # optional: where play sets each role down (tether play --spread-dropoffs);
+# surface = "table"            # without one, play spreads over the box of the demos' own drop-off spots
+# role = "container"
+# x = [0.35, 0.55]
+# y = [-0.35, -0.2]
 
 # [[layout.surfaces]]          # a shelf, if the task library uses one
 # name = "shelf"

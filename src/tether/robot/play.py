@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tether.errors import ConfigError, TetherError
-from tether.perception.cell import CellLayout, CellSetup, Surface
+from tether.perception.cell import CellLayout, CellSetup, Surface, Zone
 from tether.play.config import CONFIG_NAME, PlayConfig, settings_diff
 from tether.play.loop import PlayLoop
 from tether.play.record import AttemptRecord
@@ -130,8 +130,10 @@ def layout_to_json(layout: CellLayout) -> dict[str, Any]:
 def layout_from_json(d: dict[str, Any]) -> CellLayout:
     surfaces = tuple(Surface(s["name"], float(s["z"]), tuple(s["x"]), tuple(s["y"]))  # type: ignore[arg-type]
                      for s in d["surfaces"])
+    zones = tuple(Zone(z["surface"], z["role"], tuple(z["x"]), tuple(z["y"]))  # type: ignore[arg-type]
+                  for z in d.get("zones", []))
     return CellLayout(surfaces, tuple(d["reach_x"]), tuple(d["reach_y"]),  # type: ignore[arg-type]
-                      container_floor=float(d["container_floor"]))
+                      container_floor=float(d["container_floor"]), zones=zones)
 
 
 def _layout_diff(saved: CellLayout, now: CellLayout) -> list[str]:

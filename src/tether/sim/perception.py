@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tether.perception.cell import CellLayout, CellSetup, Surface
+from tether.perception.cell import CellLayout, CellSetup, Surface, Zone
 from tether.sim.config import SceneConfig
 from tether.sim.scene import BOTTOM_THICKNESS
 from tether.sim.tasks import REACH_MARGIN
@@ -22,8 +22,12 @@ def cell_layout(config: SceneConfig) -> CellLayout:
                     (t.center[1] - t.size[1] / 2, t.center[1] + t.size[1] / 2))
     shelf = Surface("shelf", s.middle_z, (s.front_x, s.front_x + s.depth), tuple(s.y_range))  # type: ignore[arg-type]
     r = config.regions["table"]
+    # the scene's per-role drop-off regions (table_fruit, table_container) are its play areas
+    zones = tuple(Zone("table", role, config.regions[f"table_{role}"].x, config.regions[f"table_{role}"].y)
+                  for role in ("fruit", "container") if f"table_{role}" in config.regions)
     return CellLayout((table, shelf), (r.x[0] - REACH_MARGIN, r.x[1] + REACH_MARGIN),
-                      (r.y[0] - REACH_MARGIN, r.y[1] + REACH_MARGIN), container_floor=BOTTOM_THICKNESS)
+                      (r.y[0] - REACH_MARGIN, r.y[1] + REACH_MARGIN), container_floor=BOTTOM_THICKNESS,
+                      zones=zones)
 
 
 def empty_cell_views(world: SimWorld, cameras: tuple[str, ...] = ("left", "right"), frames: int = 8

@@ -1,0 +1,117 @@
+"""Where play sets an object down on the table: spread over the area, not on the demos' spots.
+
+A warped placement on a static surface keeps its demo's drop-off spot, so play with 10 demos puts
+the bowl back on about 10 spots, and the scenes that follow repeat them (play's bowl positions had
+half the spread of the evaluation's layouts, and the downstream policies paid for it). Where the
+object goes on the table is free for these tasks, so play chooses it: a spot in the cell's play
+zone for that object (``[[layout.zones]]``, what a person marks when setting the cell up) or,
+without one, in the box the demos' own drop-off spots span; clear of every other object that vision
+sees; and far from the spots play already used (Mitchell's best-candidate sampling, which fills an
+area evenly as attempts go on).
+
+Spots are the object's centre, not the gripper's: vision locates the object in each demo's first
+views, and its offset from the grasp waypoint (the object rides rigidly in the gripper) turns the
+demos' release waypoints into the object's drop-off spots and a chosen spot back into a release
+point. Needs nothing from the simulator: the demos, the cell's layout, the scene estimate of the
+two views and play's own earlier choices.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tether.dropoff import grasp_waypoints, release_waypoints
+from tether.perception.cell import Zone
+from tether.perception.estimator import SceneEstimator
+from tether.summary import DemoSummary
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SpreadConfig:
+    candidates: int = 8  # best-candidate sampling: draws per choice (1 = uniform in the box)
+    margin_m: float = 0.03  # gap between the set-down object and any other one, beyond both radii
+    # surfaces where play chooses the spot; on a shelf the hand reaches in level between boards, so a
+    # neighbour needs a lane wider than the objects, which this free-spot test does not model: there
+    # each warped demo keeps its own spot (and its drop-off check)
+    surfaces: tuple[str, ...] = ("table",)
+
+
+@dataclass(frozen=True)
+class DropoffRegion:
+    """Where a task may set its object down (a box of object centres), and the grasp → object offset."""
+
+    lo: FloatArray  # (x, y) corners of the box
+    hi: FloatArray
+    offset: FloatArray  # object centre − gripper (x, y), the median over the demos
+
+    def release_point(self, spot: FloatArray) -> FloatArray:
+        """Where the gripper lets go for the object to stand at ``spot``."""
+        return np.asarray(spot, float) - self.offset
+
+
+def grasp_offset(demo: DemoSummary, estimator: SceneEstimator, role: str
+                 ) -> tuple[FloatArray, float] | None:
+    """Object centre − grasp waypoint (x, y) in a demo, and the object's radius, from vision on
+    the demo's first views."""
+    grasp = grasp_waypoints(demo.actions, demo.waypoint_idx)
+    if not grasp:
+        return None
+    obj = estimator.estimate_images(demo.images).objects.get(role)
+    if obj is None or obj.position is None:
+        return None
+    offset = np.asarray(obj.position[:2], float) - np.asarray(demo.waypoints, float)[min(grasp), :2]
+    return offset, float(obj.radius or 0.0)
+
+
+def dropoff_region(demos: Sequence[DemoSummary], located: Sequence[tuple[FloatArray, float] | None],
+                   zone: Zone | None = None) -> DropoffRegion | None:
+    """The zone, or the box of the demos' first releases, in object centres: the releases move by
+    the median grasp offset (vision's estimate of one demo's object centre can be centimetres
+    off; the median is not). None when vision never located the object, or, without a zone, when
+    fewer than two demos release anything or their spots span no area."""
+    known = [k for k in located if k is not None]
+    if not known:
+        return None
+    offset = np.median(np.array([k[0] for k in known]), axis=0)
+    if zone is not None:
+        return DropoffRegion(np.array([zone.x[0], zone.y[0]]), np.array([zone.x[1], zone.y[1]]), offset)
+    releases = []
+    for d in demos:
+        rel = release_waypoints(d.actions, d.waypoint_idx)
+        if rel:
+            releases.append(np.asarray(d.waypoints, float)[min(rel), :2])
+    if len(releases) < 2:
+        return None
+    xy = np.array(releases) + offset
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    if np.any(hi - lo < 1e-3):
+        return None
+    return DropoffRegion(lo, hi, offset)
+
+
+def choose_spot(region: DropoffRegion, used: Iterable[Sequence[float]],
+                obstacles: Iterable[tuple[Sequence[float], float]], rng: np.random.Generator,
+                cfg: SpreadConfig | None = None) -> FloatArray | None:
+    """A free (x, y) in the region: of ``cfg.candidates`` uniform draws that keep each obstacle
+    (centre, least distance) clear, the one farthest from every ``used`` spot; None when no draw
+    is clear."""
+    cfg = cfg or SpreadConfig()
+    if cfg.candidates < 1:
+        raise ValueError(f"candidates must be >= 1, got {cfg.candidates}")
+    draws = rng.uniform(region.lo, region.hi, size=(cfg.candidates * 4, 2))  # spares for the obstacles
+    for centre, distance in obstacles:
+        draws = draws[np.linalg.norm(draws - np.asarray(centre, float)[:2], axis=1) >= distance]
+    draws = draws[: cfg.candidates]
+    if not len(draws):
+        return None
+    past = np.array([np.asarray(u, float)[:2] for u in used]).reshape(-1, 2)
+    if not len(past):
+        return draws[0]
+    gap = np.linalg.norm(draws[:, None] - past[None], axis=2).min(axis=1)
+    return draws[int(np.argmax(gap))]
