@@ -283,7 +283,7 @@ def test_spread_dropoffs_set_the_object_down_where_play_chose(setup, tmp_path):
     demos, lib = setup
     cfg = _config(tmp_path, demos, lib, 4, spread_dropoffs=True)
     loop, _ = _run(cfg)
-    region = loop.runner._dropoff_region("pineapple-bowl-table")
+    region = loop.runner.spreader.region("pineapple-bowl-table")
     recs = read_log(tmp_path / LOG_NAME)
     placed = [r for r in recs if r.executed and r.task == "pineapple-bowl-table"]
     assert placed and region is not None

@@ -61,7 +61,7 @@ from tether.play.record import (
     read_log,
 )
 from tether.play.registry import BuildContext, make_detector, make_judge, make_planner
-from tether.play.spread import DropoffRegion, SpreadConfig, choose_spot, dropoff_region, grasp_offset
+from tether.play.spread import DropoffSpreader
 from tether.play.stats import PlayStats
 from tether.play.targets import sample_target
 from tether.play.vision import estimate_summary
@@ -182,11 +182,13 @@ class AttemptRunner:
             except TetherError as exc:
                 self.log(f"warning: no scene estimates in the records: {exc}")
                 self.cell = None
-        if config.spread_dropoffs and self._estimator is None:
-            raise TetherError("spreading drop-offs needs the scene estimate of the two views (the cell's "
-                              "set-up), to keep the chosen spots clear of the other objects")
-        self.spread = SpreadConfig()
-        self._regions: dict[str, DropoffRegion | None] = {}
+        self.spreader: DropoffSpreader | None = None
+        if config.spread_dropoffs:
+            if self._estimator is None:
+                raise TetherError("spreading drop-offs needs the scene estimate of the two views (the cell's "
+                                  "set-up), to keep the chosen spots clear of the other objects")
+            self.spreader = DropoffSpreader(self._estimator, self.library, self.summaries, config.seed,
+                                            log=self.log)
         self.policies: dict[str, TetherPolicy] = {}
         self._files: dict[str, bytes] = {}
         self._pool = ThreadPoolExecutor(max_workers=1)
@@ -303,50 +305,13 @@ class AttemptRunner:
             raise NoFeasibleDemoError(f"no feasible demo ({why})", list(seen.values()))
         return feasible[: self.cfg.top_k], seen
 
-    def _dropoff_region(self, task: str) -> DropoffRegion | None:
-        """The task's drop-off region (learned once, from vision on its demos' first views)."""
-        if task not in self._regions:
-            assert self._estimator is not None
-            role = self.library.get(task).role or ""
-            demos = self.summaries.get(task, [])
-            located = [grasp_offset(d, self._estimator, role) for d in demos]
-            zone = self._estimator.setup.layout.zone(self.library.get(task).target or "", role)
-            self._regions[task] = dropoff_region(demos, located, zone)
-            if self._regions[task] is None:
-                self.log(f"warning: {task}: the demos give no drop-off region; their own spots are used")
-        return self._regions[task]
-
-    def _place_at(self, index: int, obs: Observation, task: str, recent: Sequence[AttemptRecord]
-                  ) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
-        """Where the object of a placement on a fixed surface is to stand, and where the gripper
-        lets go for that (spread drop-offs); (None, None): the warped demo's own spot, checked."""
-        spec = self.library.get(task)
-        if (not self.cfg.spread_dropoffs or not spec.places_on_surface or self._estimator is None
-                or spec.target not in self.spread.surfaces):
-            return None, None
-        region = self._dropoff_region(task)
-        if region is None:
-            return None, None
-        same = {t.name for t in self.library.specs.values() if (t.role, t.target) == (spec.role, spec.target)}
-        used = [r.act.place_at for r in recent if r.act is not None and r.act.place_at is not None
-                and r.act.task in same]
-        seen = self._estimator.estimate(obs).objects
-        me = seen.get(spec.role or "")
-        mine = (me.radius if me is not None and me.radius is not None else 0.0) + self.spread.margin_m
-        others = [(o.position, mine + (o.radius or 0.0)) for role, o in seen.items()
-                  if role != spec.role and o.position is not None]
-        rng = np.random.default_rng([self.cfg.seed, index, 23])  # its own stream: the rest draws as before
-        spot = choose_spot(region, used, others, rng, self.spread)
-        if spot is None:
-            return None, None
-        release = region.release_point(spot)
-        return (float(spot[0]), float(spot[1])), (float(release[0]), float(release[1]))
-
     def _act(self, index: int, obs: Observation, task: str, rng: np.random.Generator, bandit: UCBBandit,
              recent: Sequence[AttemptRecord] = ()) -> tuple[ActStep, Plan | None, Episode | None]:
         policy = self._policy(task)
-        place_at, release = self._place_at(index, obs, task, recent)
-        base = ActStep(task, self.cfg.correspondence, policy.privileged, place_at=place_at)
+        placed = self.spreader.choose(index, obs, task, recent) if self.spreader is not None else None
+        release = None if placed is None else placed.release
+        base = ActStep(task, self.cfg.correspondence, policy.privileged,
+                       place_at=None if placed is None else placed.spot)
         t0 = time.perf_counter()
         try:
             candidates, seen = self._candidates(policy, task, obs, rng, bandit, release)

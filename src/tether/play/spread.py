@@ -18,7 +18,7 @@ two views and play's own earlier choices.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,7 +27,10 @@ from numpy.typing import NDArray
 from tether.dropoff import grasp_waypoints, release_waypoints
 from tether.perception.cell import Zone
 from tether.perception.estimator import SceneEstimator
+from tether.play.record import AttemptRecord
 from tether.summary import DemoSummary
+from tether.tasks import TaskLibrary
+from tether.world import Observation
 
 FloatArray = NDArray[np.float64]
 
@@ -115,3 +118,66 @@ def choose_spot(region: DropoffRegion, used: Iterable[Sequence[float]],
         return draws[0]
     gap = np.linalg.norm(draws[:, None] - past[None], axis=2).min(axis=1)
     return draws[int(np.argmax(gap))]
+
+
+@dataclass(frozen=True)
+class Placement:
+    spot: tuple[float, float]  # where the object is to stand (its centre)
+    release: tuple[float, float]  # where the gripper lets go for that
+
+
+class DropoffSpreader:
+    """One world's choice of drop-off spots, from its demos, its cell's zones and its own history."""
+
+    def __init__(self, estimator: SceneEstimator, library: TaskLibrary,
+                 summaries: Mapping[str, Sequence[DemoSummary]], seed: int, cfg: SpreadConfig | None = None,
+                 log: Callable[[str], None] | None = None) -> None:
+        self.estimator = estimator
+        self.library = library
+        self.summaries = summaries
+        self.seed = seed
+        self.cfg = cfg or SpreadConfig()
+        self.log = log or (lambda _msg: None)
+        self._regions: dict[str, DropoffRegion | None] = {}
+
+    def applies(self, task: str) -> bool:
+        spec = self.library.get(task)
+        return spec.places_on_surface and spec.target in self.cfg.surfaces
+
+    def region(self, task: str) -> DropoffRegion | None:
+        """The task's drop-off region (learned once, from vision on its demos' first views)."""
+        if task not in self._regions:
+            spec = self.library.get(task)
+            role = spec.role or ""
+            demos = list(self.summaries.get(task, []))
+            located = [grasp_offset(d, self.estimator, role) for d in demos]
+            zone = self.estimator.setup.layout.zone(spec.target or "", role)
+            self._regions[task] = dropoff_region(demos, located, zone)
+            if self._regions[task] is None:
+                self.log(f"warning: {task}: no drop-off region (no zone, too few demos or the object "
+                         "not seen in them); the demos' own spots are used")
+        return self._regions[task]
+
+    def choose(self, index: int, observation: Observation, task: str, recent: Sequence[AttemptRecord]
+               ) -> Placement | None:
+        """Attempt ``index``'s placement, or None: the warped demo's own spot (and its check)."""
+        if not self.applies(task):
+            return None
+        region = self.region(task)
+        if region is None:
+            return None
+        spec = self.library.get(task)
+        same = {t.name for t in self.library.specs.values() if (t.role, t.target) == (spec.role, spec.target)}
+        used = [r.act.place_at for r in recent if r.act is not None and r.act.place_at is not None
+                and r.act.task in same]
+        seen = self.estimator.estimate(observation).objects
+        me = seen.get(spec.role or "")
+        mine = (me.radius if me is not None and me.radius is not None else 0.0) + self.cfg.margin_m
+        others = [(o.position, mine + (o.radius or 0.0)) for role, o in seen.items()
+                  if role != spec.role and o.position is not None]
+        rng = np.random.default_rng([self.seed, index, 23])  # its own stream: the rest draws as before
+        spot = choose_spot(region, used, others, rng, self.cfg)
+        if spot is None:
+            return None
+        release = region.release_point(spot)
+        return Placement((float(spot[0]), float(spot[1])), (float(release[0]), float(release[1])))
