@@ -287,23 +287,37 @@ def test_only_privileged_policies_receive_the_truth_handle():
             PRIVILEGED.discard(n)
 
 
-def test_place_at_moves_the_drop_off_and_skips_the_demo_spot_check(monkeypatch):
+def test_relocate_moves_the_drop_off_and_skips_the_demo_spot_check(monkeypatch):
     import dataclasses
 
     import tether.policies.tether as tp
     from tether.dropoff import DropoffConfig
     from tether.policies import PolicyConfig
 
-    demo = dataclasses.replace(_demo(0, W0), final_images={c: IMG for c in CAMS})
+    demos = [dataclasses.replace(_demo(i, W0 + [0.05 * i, 0, 0]), final_images={c: IMG for c in CAMS})
+             for i in range(2)]
     cfg = PolicyConfig(dropoff=DropoffConfig(enabled=True))
-    policy = TetherPolicy([demo], ScriptedMatcher({0: W0}), cfg)
+    policy = TetherPolicy(demos, ScriptedMatcher({0: W0, 1: W0}), cfg)  # demo 0 moved least
     monkeypatch.setattr(tp, "check_dropoffs", lambda *a: "occupied")
     with pytest.raises(NoFeasibleDemoError, match="occupied"):
-        policy.plan(OBS)  # the demo's own spot is checked ...
+        policy.plan(OBS)  # the demos' own spots are checked ...
     spot = np.array([0.46, 0.12])
-    plan = policy.plan(OBS, place_at=spot)  # ... a chosen spot is the caller's to check
+    asked = []
+
+    def relocate(release):
+        asked.append(release)
+        return spot
+
+    plan = policy.plan(OBS, relocate=relocate)  # ... a relocated spot is the caller's to check
+    assert plan.source == 0 and plan.release_at == (0.46, 0.12)
+    np.testing.assert_allclose(asked[0], W0[1, :2], atol=1e-6)  # given the warped demo's own release
     np.testing.assert_allclose(plan.targets[0], W0[0], atol=1e-6)  # the grasp stays
     np.testing.assert_allclose(plan.targets[1], [*spot, W0[1, 2]], atol=1e-6)
     np.testing.assert_allclose(plan.actions[plan.waypoint_idx[1], :3], plan.targets[1], atol=1e-6)
     shift = np.r_[spot - W0[1, :2], 0.0]
-    np.testing.assert_allclose(plan.actions[-1, :3], demo.actions[-1, :3] + shift, atol=1e-6)
+    np.testing.assert_allclose(plan.actions[-1, :3], demos[0].actions[-1, :3] + shift, atol=1e-6)
+    # no spot for the best demo: it is infeasible and the next one is relocated
+    calls = []
+    plan = policy.plan(OBS, relocate=lambda r: None if not calls.append(r) and len(calls) == 1 else spot)
+    assert plan.source == 1 and len(calls) == 2
+    assert next(g for g in plan.diagnostics if g.episode == 0).reason == "no free drop-off spot near its own"

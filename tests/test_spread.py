@@ -86,6 +86,17 @@ def test_best_candidate_fills_the_box_more_evenly_than_uniform_draws():
     assert spread < 0.8 * uniform
 
 
+def test_near_keeps_the_spot_within_the_shift_of_the_demo_own():
+    rng = np.random.default_rng(1)
+    own = np.array([0.49, -0.21])
+    for _ in range(30):
+        s = choose_spot(BOX, [[0.41, -0.29]], [], rng, near=(own, 0.03))
+        assert np.linalg.norm(s - own) <= 0.03 + 1e-9 and np.all(s >= BOX.lo) and np.all(s <= BOX.hi)
+    outside = np.array([0.6, -0.25])  # the demo's own spot beyond the zone: only it is left
+    np.testing.assert_allclose(choose_spot(BOX, [], [], rng, near=(outside, 0.05)), outside)
+    assert choose_spot(BOX, [], [(outside, 0.1)], rng, near=(outside, 0.05)) is None
+
+
 def test_shift_moves_every_waypoint_from_the_release_on_and_keeps_heights():
     targets = np.array([[0.7, 0.2, 0.2], [0.45, -0.25, 0.06], [0.45, -0.25, 0.15]])
     out = shift_dropoff(targets, [1], np.array([0.41, -0.3]))

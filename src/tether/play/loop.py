@@ -278,7 +278,7 @@ class AttemptRunner:
             return None, str(exc)[:_ERR]
 
     def _candidates(self, policy: TetherPolicy, task: str, obs: Observation, rng: np.random.Generator,
-                    bandit: UCBBandit, place_at: tuple[float, float] | None = None
+                    bandit: UCBBandit, check_dropoff: bool = True
                     ) -> tuple[list[str], dict[str, DemoDiagnostics]]:
         """The bandit's top k among the demos that fit this scene.
 
@@ -292,7 +292,7 @@ class AttemptRunner:
         feasible: list[str] = []
         for i in range(0, len(ranked), self.cfg.top_k):
             chunk = ranked[i : i + self.cfg.top_k]
-            diags, _ = policy.assess(obs, [self.arms[task][a] for a in chunk], place_at)
+            diags, _ = policy.assess(obs, [self.arms[task][a] for a in chunk], check_dropoff)
             by_episode = {g.episode: g for g in diags}
             for a in chunk:
                 seen[a] = by_episode[self.arms[task][a]]
@@ -308,20 +308,20 @@ class AttemptRunner:
     def _act(self, index: int, obs: Observation, task: str, rng: np.random.Generator, bandit: UCBBandit,
              recent: Sequence[AttemptRecord] = ()) -> tuple[ActStep, Plan | None, Episode | None]:
         policy = self._policy(task)
-        placed = self.spreader.choose(index, obs, task, recent) if self.spreader is not None else None
-        release = None if placed is None else placed.release
-        base = ActStep(task, self.cfg.correspondence, policy.privileged,
-                       place_at=None if placed is None else placed.spot)
+        relocate = self.spreader.relocator(index, obs, task, recent) if self.spreader is not None else None
+        base = ActStep(task, self.cfg.correspondence, policy.privileged)
         t0 = time.perf_counter()
         try:
-            candidates, seen = self._candidates(policy, task, obs, rng, bandit, release)
-            plan = policy.plan(obs, diagnostics=[seen[a] for a in candidates], place_at=release)
+            candidates, seen = self._candidates(policy, task, obs, rng, bandit, relocate is None)
+            plan = policy.plan(obs, diagnostics=[seen[a] for a in candidates], relocate=relocate)
         except NoFeasibleDemoError as exc:
             views = self._save_views(index, obs) if self.cfg.save_infeasible_views else ()
             return replace(base, infeasible=True, reason=str(exc)[:_ERR], views=views,
                            decision_s=time.perf_counter() - t0), None, None
         decision = time.perf_counter() - t0
         arm = next(a for a in candidates if self.arms[task][a] == plan.source)
+        if plan.release_at is not None and self.spreader is not None:
+            base = replace(base, place_at=self.spreader.spot(task, plan.release_at))
         spec = self.library.get(task)
         t1 = time.perf_counter()
         recording = Recording(task, spec.instruction, {"source": "play"})

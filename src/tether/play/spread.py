@@ -39,6 +39,10 @@ FloatArray = NDArray[np.float64]
 class SpreadConfig:
     candidates: int = 8  # best-candidate sampling: draws per choice (1 = uniform in the box)
     margin_m: float = 0.03  # gap between the set-down object and any other one, beyond both radii
+    # a spot stays this close to the warped demo's own: a demo stretched further reaches places its
+    # pose cannot (measured: shifted 7-16 cm to the fruit zone's far edge, the hand met the shelf's
+    # board and let the pineapple drop from 10 cm in 3 of 150 attempts)
+    max_shift_m: float = 0.05
     # surfaces where play chooses the spot; on a shelf the hand reaches in level between boards, so a
     # neighbour needs a lane wider than the objects, which this free-spot test does not model: there
     # each warped demo keeps its own spot (and its drop-off check)
@@ -100,17 +104,30 @@ def dropoff_region(demos: Sequence[DemoSummary], located: Sequence[tuple[FloatAr
 
 def choose_spot(region: DropoffRegion, used: Iterable[Sequence[float]],
                 obstacles: Iterable[tuple[Sequence[float], float]], rng: np.random.Generator,
-                cfg: SpreadConfig | None = None) -> FloatArray | None:
+                cfg: SpreadConfig | None = None, near: tuple[FloatArray, float] | None = None
+                ) -> FloatArray | None:
     """A free (x, y) in the region: of ``cfg.candidates`` uniform draws that keep each obstacle
     (centre, least distance) clear, the one farthest from every ``used`` spot; None when no draw
-    is clear."""
+    is clear. With ``near`` (centre, radius) the draws keep within the radius of the centre, and
+    the centre itself is a candidate too."""
     cfg = cfg or SpreadConfig()
     if cfg.candidates < 1:
         raise ValueError(f"candidates must be >= 1, got {cfg.candidates}")
-    draws = rng.uniform(region.lo, region.hi, size=(cfg.candidates * 4, 2))  # spares for the obstacles
-    for centre, distance in obstacles:
-        draws = draws[np.linalg.norm(draws - np.asarray(centre, float)[:2], axis=1) >= distance]
-    draws = draws[: cfg.candidates]
+    lo, hi = np.asarray(region.lo, float), np.asarray(region.hi, float)
+    if near is not None:
+        centre, radius = np.asarray(near[0], float), float(near[1])
+        lo, hi = np.maximum(lo, centre - radius), np.minimum(hi, centre + radius)
+    draws = np.empty((0, 2))
+    if np.all(hi > lo):
+        draws = rng.uniform(lo, hi, size=(cfg.candidates * 4, 2))  # spares for the obstacles
+        if near is not None:
+            draws = draws[np.linalg.norm(draws - centre, axis=1) <= radius][: cfg.candidates]
+    if near is not None:
+        draws = np.vstack([draws, centre[None]])
+    for c, distance in obstacles:
+        draws = draws[np.linalg.norm(draws - np.asarray(c, float)[:2], axis=1) >= distance]
+    if near is None:
+        draws = draws[: cfg.candidates]
     if not len(draws):
         return None
     past = np.array([np.asarray(u, float)[:2] for u in used]).reshape(-1, 2)
@@ -118,12 +135,6 @@ def choose_spot(region: DropoffRegion, used: Iterable[Sequence[float]],
         return draws[0]
     gap = np.linalg.norm(draws[:, None] - past[None], axis=2).min(axis=1)
     return draws[int(np.argmax(gap))]
-
-
-@dataclass(frozen=True)
-class Placement:
-    spot: tuple[float, float]  # where the object is to stand (its centre)
-    release: tuple[float, float]  # where the gripper lets go for that
 
 
 class DropoffSpreader:
@@ -158,9 +169,11 @@ class DropoffSpreader:
                          "not seen in them); the demos' own spots are used")
         return self._regions[task]
 
-    def choose(self, index: int, observation: Observation, task: str, recent: Sequence[AttemptRecord]
-               ) -> Placement | None:
-        """Attempt ``index``'s placement, or None: the warped demo's own spot (and its check)."""
+    def relocator(self, index: int, observation: Observation, task: str, recent: Sequence[AttemptRecord]
+                  ) -> Callable[[FloatArray], FloatArray | None] | None:
+        """For attempt ``index``: the map from a warped demo's release point to the one to use (a
+        free spot within ``max_shift_m`` of the demo's own, far from the spots used before), or
+        None where play keeps the demos' own spots (and their drop-off check)."""
         if not self.applies(task):
             return None
         region = self.region(task)
@@ -175,9 +188,19 @@ class DropoffSpreader:
         mine = (me.radius if me is not None and me.radius is not None else 0.0) + self.cfg.margin_m
         others = [(o.position, mine + (o.radius or 0.0)) for role, o in seen.items()
                   if role != spec.role and o.position is not None]
-        rng = np.random.default_rng([self.seed, index, 23])  # its own stream: the rest draws as before
-        spot = choose_spot(region, used, others, rng, self.cfg)
-        if spot is None:
-            return None
-        release = region.release_point(spot)
-        return Placement((float(spot[0]), float(spot[1])), (float(release[0]), float(release[1])))
+        seed = [self.seed, index, 23]  # its own stream: the rest of the attempt draws as before
+
+        def relocate(release: FloatArray) -> FloatArray | None:
+            own = np.asarray(release, float) + region.offset
+            rng = np.random.default_rng(seed)  # the same draws for each demo the policy tries
+            spot = choose_spot(region, used, others, rng, self.cfg, near=(own, self.cfg.max_shift_m))
+            return None if spot is None else region.release_point(spot)
+
+        return relocate
+
+    def spot(self, task: str, release_at: Sequence[float]) -> tuple[float, float]:
+        """Where the object stands when the gripper lets go at ``release_at``."""
+        region = self.region(task)
+        assert region is not None
+        xy = np.asarray(release_at, float) + region.offset
+        return float(xy[0]), float(xy[1])

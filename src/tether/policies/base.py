@@ -42,6 +42,7 @@ class Plan:
     targets: NDArray[np.float64]
     diagnostics: list[DemoDiagnostics]
     timings: dict[str, float] = field(default_factory=dict)  # seconds: matching, triangulation, warping
+    release_at: tuple[float, float] | None = None  # where a relocated placement lets go (x, y)
 
     @property
     def decision_seconds(self) -> float:

@@ -4,19 +4,20 @@ For each candidate demo the keypoints of its initial left/right images are match
 current left/right images, triangulated into target waypoints W̃, and checked (ray gap, workspace,
 optional cross-view consistency, drop-off). Among the feasible demos the one whose waypoints
 moved least, score = Σ‖W − W̃‖, is warped onto W̃ and re-timed. A caller may move a placement
-on a fixed surface elsewhere on it (``place_at``: the waypoints from the release on shift there,
-and the demo's own drop-off spot needs no check). The plan comes with diagnostics for every demo.
+on a fixed surface elsewhere on it (``relocate``: given the warped demo's release point it returns
+another, and the waypoints from the release on shift there; the demo's own drop-off spot then needs
+no check). The plan comes with diagnostics for every demo.
 It sees an :class:`~tether.world.Observation` and nothing else of the world.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from tether.correspondence.base import Matcher, MatchResult, View
 from tether.correspondence.feature_cache import FeatureCache
@@ -150,11 +151,10 @@ class TetherPolicy:
         return check_cross_view(demo_distance, scene, np.abs(offset - demo_offset), self.config.limits)
 
     def assess(self, observation: Observation, candidates: Sequence[int] | None = None,
-               place_at: ArrayLike | None = None) -> tuple[list[DemoDiagnostics], dict[str, float]]:
+               check_dropoff: bool = True) -> tuple[list[DemoDiagnostics], dict[str, float]]:
         """Diagnostics of every (candidate) demo against the observation, in demo order.
 
-        With ``place_at`` (the plan will set the object down there) the demo's own drop-off spot
-        is not checked: the caller chose a free spot instead.
+        ``check_dropoff=False`` when the plan will be relocated (the caller checks its spot).
         """
         obs = self.views(observation)
         pool = self.demos if candidates is None else [d for d in self.demos if d.episode in set(candidates)]
@@ -164,16 +164,19 @@ class TetherPolicy:
         t0 = time.perf_counter()
         matches = self._match_all(pool, obs)
         clock["matching"] += time.perf_counter() - t0
-        return [self._assess(d, obs, clock, m, place_at is None)
+        return [self._assess(d, obs, clock, m, check_dropoff)
                 for d, m in zip(pool, matches, strict=True)], clock
 
     def plan(self, observation: Observation, candidates: Sequence[int] | None = None,
-             diagnostics: Sequence[DemoDiagnostics] | None = None, place_at: ArrayLike | None = None) -> Plan:
+             diagnostics: Sequence[DemoDiagnostics] | None = None,
+             relocate: Callable[[NDArray[np.float64]], NDArray[np.float64] | None] | None = None) -> Plan:
         """The warped plan from the best feasible demo; raises :class:`NoFeasibleDemoError`.
 
         ``diagnostics`` from an earlier :meth:`assess` of the same observation skip the matching
-        (assessed with the same ``place_at``). ``place_at`` (x, y) moves the drop-off there: the
-        waypoints from the demo's first release on shift horizontally by one offset.
+        (assessed with ``check_dropoff=False`` when relocating). ``relocate`` maps the warped demo's
+        first release point (x, y) to the one to use, or to None (no free spot for this demo: it
+        is infeasible, the next is tried); the waypoints from that release on shift horizontally by
+        one offset, and the plan's ``release_at`` says where.
         A warped plan that breaks a limit (workspace, speed) marks its demo infeasible and the next
         best is warped; the plan keeps every demo's diagnostics and the time all of it took.
         """
@@ -181,7 +184,7 @@ class TetherPolicy:
             diags = list(diagnostics)
             clock = {"matching": 0.0, "triangulation": 0.0, "warping": 0.0}
         else:
-            diags, clock = self.assess(observation, candidates, place_at)
+            diags, clock = self.assess(observation, candidates, relocate is None)
         feasible = sorted((g for g in diags if g.feasible), key=lambda g: g.score)
         if not feasible:
             reasons = "; ".join(f"demo {g.episode}: {g.reason}" for g in diags[:3])
@@ -189,17 +192,23 @@ class TetherPolicy:
         reason = ""
         for best in feasible:
             demo = next(d for d in self.demos if d.episode == best.episode)
-            targets = best.targets
-            if place_at is not None:
-                targets = shift_dropoff(targets, release_waypoints(demo.actions, demo.waypoint_idx),
-                                        np.asarray(place_at, float))
+            targets, release_at = best.targets, None
+            release = release_waypoints(demo.actions, demo.waypoint_idx)
+            if relocate is not None and release:
+                release_at = relocate(targets[min(release), :2].copy())
+                if release_at is None:
+                    reason = "no free drop-off spot near its own"
+                    best.feasible, best.reason, best.score = False, reason, np.inf
+                    continue
+                targets = shift_dropoff(targets, release, np.asarray(release_at, float))
             t0 = time.perf_counter()
             res = warp_trajectory(demo.actions, demo.waypoint_idx, targets, retime=self.config.retime)
             clock["warping"] += time.perf_counter() - t0
             why = check_workspace(res.actions[:, :3], self.config.limits) or check_speed(
                 res.actions[:, :3], self.config.control_hz, self.config.limits)
             if why is None:
-                return Plan(res.actions, best.episode, res.waypoint_idx, targets, diags, clock)
+                return Plan(res.actions, best.episode, res.waypoint_idx, targets, diags, clock,
+                            None if release_at is None else (float(release_at[0]), float(release_at[1])))
             best.feasible, best.reason, best.score = False, why, np.inf
             reason = why
         raise NoFeasibleDemoError(f"no safe plan ({reason})", diags)
