@@ -88,3 +88,20 @@ def test_only_privileged_components_see_the_truth():
     assert seen == {"plain": None, "priv": truth}
     assert PLANNERS.is_privileged("test-priv") and not PLANNERS.is_privileged("test-plain")
     assert ctx.truth is truth  # the caller's context is left as it was
+
+
+def test_a_run_saved_before_a_setting_existed_resumes_with_its_default(tmp_path):
+    import json
+
+    from tether.errors import ConfigError
+    from tether.play.config import CONFIG_NAME, PlayConfig, check_or_save
+
+    cfg = PlayConfig(out=tmp_path, attempts=5)
+    check_or_save(cfg, {"kind": "sim"})
+    saved = json.loads((tmp_path / CONFIG_NAME).read_text())
+    for k in ("spread_dropoffs", "spread"):  # written by a tether that did not have them
+        saved.pop(k)
+    (tmp_path / CONFIG_NAME).write_text(json.dumps(saved))
+    assert check_or_save(cfg, {"kind": "sim"}) == []
+    with pytest.raises(ConfigError, match="spread_dropoffs: False -> True"):
+        check_or_save(PlayConfig(out=tmp_path, attempts=5, spread_dropoffs=True), {"kind": "sim"})

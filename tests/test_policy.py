@@ -304,20 +304,20 @@ def test_relocate_moves_the_drop_off_and_skips_the_demo_spot_check(monkeypatch):
     spot = np.array([0.46, 0.12])
     asked = []
 
-    def relocate(release):
-        asked.append(release)
+    def relocate(episode, release):
+        asked.append((episode, release))
         return spot
 
     plan = policy.plan(OBS, relocate=relocate)  # ... a relocated spot is the caller's to check
     assert plan.source == 0 and plan.release_at == (0.46, 0.12)
-    np.testing.assert_allclose(asked[0], W0[1, :2], atol=1e-6)  # given the warped demo's own release
+    assert [e for e, _ in asked] == [0, 1]  # every feasible demo is relocated when assessed
+    np.testing.assert_allclose(asked[0][1], W0[1, :2], atol=1e-6)  # given the warped demo's own release
     np.testing.assert_allclose(plan.targets[0], W0[0], atol=1e-6)  # the grasp stays
     np.testing.assert_allclose(plan.targets[1], [*spot, W0[1, 2]], atol=1e-6)
     np.testing.assert_allclose(plan.actions[plan.waypoint_idx[1], :3], plan.targets[1], atol=1e-6)
     shift = np.r_[spot - W0[1, :2], 0.0]
     np.testing.assert_allclose(plan.actions[-1, :3], demos[0].actions[-1, :3] + shift, atol=1e-6)
     # no spot for the best demo: it is infeasible and the next one is relocated
-    calls = []
-    plan = policy.plan(OBS, relocate=lambda r: None if not calls.append(r) and len(calls) == 1 else spot)
-    assert plan.source == 1 and len(calls) == 2
+    plan = policy.plan(OBS, relocate=lambda episode, r: None if episode == 0 else spot)
+    assert plan.source == 1 and plan.release_at == (0.46, 0.12)
     assert next(g for g in plan.diagnostics if g.episode == 0).reason == "no free drop-off spot near its own"

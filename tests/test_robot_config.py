@@ -97,6 +97,10 @@ def _surface(d: dict, **changes) -> None:
          "layout.zones[1]: a second zone for the container on the table"),
         (lambda d: d["layout"].__setitem__("zones", [{**ZONE, "colour": 1}]),
          "layout.zones[0].colour: unknown"),
+        (lambda d: d["layout"].__setitem__("zones", [{**ZONE, "role": "fruits"}]),
+         "layout.zones[0].role: must be one of fruit, container, got 'fruits'"),
+        (lambda d: d["layout"].__setitem__("zones", [{**ZONE, "y": [-0.5, -0.2]}]),
+         "layout.zones[0]: x [0.35, 0.55], y [-0.5, -0.2] reaches beyond the tasks' reach"),
     ],
 )
 def test_bad_fields_are_named(mutate, message):

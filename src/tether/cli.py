@@ -311,8 +311,9 @@ def play_cmd(
     grow: Annotated[bool, typer.Option(
         "--grow/--no-grow", help="Let play successes join the demo library.")] = _PLAY.add_successes,
     spread: Annotated[bool, typer.Option(
-        "--spread-dropoffs/--demo-dropoffs", help="Set objects down on a fixed surface at spots spread over "
-        "the demos' drop-off spots, clear of the other objects (vision), or at each warped demo's own spot.")
+        "--spread-dropoffs/--demo-dropoffs", help="Set objects down on the table at spots spread over the "
+        "cell's zone for each (near the warped demo's own spot, clear of the other objects), or at each "
+        "warped demo's own spot.")
     ] = _PLAY.spread_dropoffs,
     allow_changed: Annotated[bool, typer.Option(
         "--allow-changed", help="Resume even though settings differ from the run's saved ones.")] = False,

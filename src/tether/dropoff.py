@@ -41,6 +41,13 @@ def release_waypoints(actions: NDArray[np.float64], waypoint_idx: NDArray[np.int
     return [t for t, i in enumerate(waypoint_idx) if 0 < i < len(g) and g[i - 1] >= 0.5 > g[i]]
 
 
+def setdown_waypoint(actions: NDArray[np.float64], waypoint_idx: NDArray[np.int64]) -> int | None:
+    """Position in ``waypoint_idx`` of the set-down: the last release (a re-grasp's first release,
+    or an opening before any grasp, is not where the object ends up); None without a release."""
+    rel = release_waypoints(actions, waypoint_idx)
+    return max(rel) if rel else None
+
+
 def grasp_waypoints(actions: NDArray[np.float64], waypoint_idx: NDArray[np.int64]) -> list[int]:
     """Positions in ``waypoint_idx`` where the gripper closes (open before, closed from there)."""
     g = actions[:, 7]
@@ -89,20 +96,20 @@ def check_dropoffs(
     return None
 
 
-def shift_dropoff(targets: NDArray[np.float64], release: list[int], place_at: NDArray[np.float64]
+def shift_dropoff(targets: NDArray[np.float64], setdown: int | None, place_at: NDArray[np.float64]
                   ) -> NDArray[np.float64]:
     """Target waypoints with the drop-off moved to ``place_at`` (x, y) on the same surface.
 
-    Every waypoint from the first release on moves by the same horizontal offset, so the set-down,
-    the release and the retreat keep their shape and height; warping then blends the carry from
-    the grasp (not moved) to the new spot. Without a release the targets are returned unchanged.
+    Every waypoint from the set-down (see :func:`setdown_waypoint`) on moves by the same horizontal
+    offset, so the release and the retreat keep their shape and height; warping then blends the
+    carry from the grasp (not moved) to the new spot. Without a set-down the targets are returned
+    unchanged.
     """
     out = np.array(targets, float, copy=True)
-    if not release:
+    if setdown is None:
         return out
     xy = np.asarray(place_at, float).ravel()
     if xy.shape != (2,) or not np.all(np.isfinite(xy)):
         raise ValueError(f"place_at must be a finite (x, y), got {place_at!r}")
-    first = min(release)
-    out[first:, :2] += xy - out[first, :2]
+    out[setdown:, :2] += xy - out[setdown, :2]
     return out

@@ -19,6 +19,29 @@ CONFIG_NAME = "play_config.json"
 RESUMABLE = frozenset({"attempts", "out"})
 
 
+@dataclass(frozen=True)
+class SpreadConfig:
+    """How play chooses drop-off spots with ``spread_dropoffs`` (see :mod:`tether.play.spread`)."""
+
+    candidates: int = 8  # best-candidate sampling: draws per choice (1 = uniform in the box)
+    margin_m: float = 0.03  # gap between the set-down object and any other one, beyond both radii
+    # a spot stays this close to the warped demo's own: a demo stretched further reaches places its
+    # pose cannot (measured: shifted 7-16 cm to the fruit zone's far edge, the hand met the shelf's
+    # board and let the pineapple drop from 10 cm in 3 of 150 attempts)
+    max_shift_m: float = 0.05
+    # surfaces where play chooses the spot; on a shelf the hand reaches in level between boards, so a
+    # neighbour needs a lane wider than the objects, which this free-spot test does not model: there
+    # each warped demo keeps its own spot (and its drop-off check)
+    surfaces: tuple[str, ...] = ("table",)
+
+    def __post_init__(self) -> None:
+        if self.candidates < 1:
+            raise ConfigError(f"spread.candidates: must be >= 1, got {self.candidates}")
+        if self.margin_m < 0 or self.max_shift_m < 0:
+            raise ConfigError(f"spread: margin_m and max_shift_m must be >= 0, got {self.margin_m}, "
+                              f"{self.max_shift_m}")
+
+
 @dataclass
 class PlayConfig:
     out: Path
@@ -39,9 +62,11 @@ class PlayConfig:
     # adds its placement error to the next, so warping warped rollouts drifts (measured: release
     # offsets from the bowl's axis grew from 3.8 to 5.8 cm at the 90th percentile by generation 5)
     add_successes: bool = False
-    # set objects down on a fixed surface at spots spread over the demos' drop-off spots, clear of
-    # the other objects vision sees (tether.play.spread), instead of each warped demo's own spot
+    # set objects down on the table at spots play spreads over the cell's zone for them (near the
+    # warped demo's own spot, clear of the other objects vision sees; tether.play.spread), instead
+    # of at each warped demo's own spot
     spread_dropoffs: bool = False
+    spread: SpreadConfig = field(default_factory=SpreadConfig)
     save_infeasible_views: bool = True  # PNGs of the scene when no demo fits, under out/infeasible/
     library: Path | None = None
     planner_options: dict[str, Any] = field(default_factory=dict)
@@ -57,10 +82,11 @@ class PlayConfig:
             raise ConfigError(f"demos_per_task: must be >= 1, got {self.demos_per_task}")
 
     def to_json(self) -> dict[str, Any]:
+        """The settings as they read back from ``play_config.json`` (tuples become lists)."""
         out: dict[str, Any] = {}
         for k, v in asdict(self).items():
             out[k] = str(Path(v).resolve()) if isinstance(v, Path) else v
-        return out
+        return json.loads(json.dumps(out, default=str))
 
 
 def settings_diff(saved: dict[str, Any], now: dict[str, Any]) -> list[str]:
@@ -80,6 +106,8 @@ def check_or_save(config: PlayConfig, world: dict[str, Any], *, allow_changed: b
         except json.JSONDecodeError as exc:
             raise ConfigError(f"{path}: not valid JSON ({exc}); delete it to start the run's settings anew"
                               ) from exc
+        # a setting added since the run started reads as its default (what that run did)
+        saved = {**{k: v for k, v in defaults().to_json().items() if k in FIELDS}, **saved}
         diff = settings_diff(saved, now)
         if diff and not allow_changed:
             raise ConfigError(f"{config.out} was started with other settings; resuming would mix two runs. "

@@ -66,6 +66,7 @@ from tether.play.stats import PlayStats
 from tether.play.targets import sample_target
 from tether.play.vision import estimate_summary
 from tether.policies import DemoDiagnostics, NoFeasibleDemoError, Plan, PolicyConfig, TetherPolicy
+from tether.policies.tether import Relocate
 from tether.summary import DemoSummary, feature_cache_dir, load_summaries, summarize_stored
 from tether.tasks import TaskLibrary
 from tether.world import Observation, Recording, World
@@ -188,7 +189,7 @@ class AttemptRunner:
                 raise TetherError("spreading drop-offs needs the scene estimate of the two views (the cell's "
                                   "set-up), to keep the chosen spots clear of the other objects")
             self.spreader = DropoffSpreader(self._estimator, self.library, self.summaries, config.seed,
-                                            log=self.log)
+                                            config.spread, log=self.log)
         self.policies: dict[str, TetherPolicy] = {}
         self._files: dict[str, bytes] = {}
         self._pool = ThreadPoolExecutor(max_workers=1)
@@ -278,7 +279,7 @@ class AttemptRunner:
             return None, str(exc)[:_ERR]
 
     def _candidates(self, policy: TetherPolicy, task: str, obs: Observation, rng: np.random.Generator,
-                    bandit: UCBBandit, check_dropoff: bool = True
+                    bandit: UCBBandit, relocate: Relocate | None = None
                     ) -> tuple[list[str], dict[str, DemoDiagnostics]]:
         """The bandit's top k among the demos that fit this scene.
 
@@ -292,7 +293,7 @@ class AttemptRunner:
         feasible: list[str] = []
         for i in range(0, len(ranked), self.cfg.top_k):
             chunk = ranked[i : i + self.cfg.top_k]
-            diags, _ = policy.assess(obs, [self.arms[task][a] for a in chunk], check_dropoff)
+            diags, _ = policy.assess(obs, [self.arms[task][a] for a in chunk], relocate)
             by_episode = {g.episode: g for g in diags}
             for a in chunk:
                 seen[a] = by_episode[self.arms[task][a]]
@@ -308,12 +309,12 @@ class AttemptRunner:
     def _act(self, index: int, obs: Observation, task: str, rng: np.random.Generator, bandit: UCBBandit,
              recent: Sequence[AttemptRecord] = ()) -> tuple[ActStep, Plan | None, Episode | None]:
         policy = self._policy(task)
-        relocate = self.spreader.relocator(index, obs, task, recent) if self.spreader is not None else None
         base = ActStep(task, self.cfg.correspondence, policy.privileged)
         t0 = time.perf_counter()
         try:
-            candidates, seen = self._candidates(policy, task, obs, rng, bandit, relocate is None)
-            plan = policy.plan(obs, diagnostics=[seen[a] for a in candidates], relocate=relocate)
+            relocate = None if self.spreader is None else self.spreader.relocator(index, obs, task, recent)
+            candidates, seen = self._candidates(policy, task, obs, rng, bandit, relocate)
+            plan = policy.plan(obs, diagnostics=[seen[a] for a in candidates])
         except NoFeasibleDemoError as exc:
             views = self._save_views(index, obs) if self.cfg.save_infeasible_views else ()
             return replace(base, infeasible=True, reason=str(exc)[:_ERR], views=views,
@@ -321,7 +322,7 @@ class AttemptRunner:
         decision = time.perf_counter() - t0
         arm = next(a for a in candidates if self.arms[task][a] == plan.source)
         if plan.release_at is not None and self.spreader is not None:
-            base = replace(base, place_at=self.spreader.spot(task, plan.release_at))
+            base = replace(base, place_at=self.spreader.spot(task, plan.source, plan.release_at))
         spec = self.library.get(task)
         t1 = time.perf_counter()
         recording = Recording(task, spec.instruction, {"source": "play"})

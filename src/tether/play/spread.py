@@ -5,101 +5,111 @@ the bowl back on about 10 spots, and the scenes that follow repeat them (play's 
 half the spread of the evaluation's layouts, and the downstream policies paid for it). Where the
 object goes on the table is free for these tasks, so play chooses it: a spot in the cell's play
 zone for that object (``[[layout.zones]]``, what a person marks when setting the cell up) or,
-without one, in the box the demos' own drop-off spots span; clear of every other object that vision
-sees; and far from the spots play already used (Mitchell's best-candidate sampling, which fills an
-area evenly as attempts go on).
+without one, in the box the demos' own drop-off spots span; within ``max_shift_m`` of the warped
+demo's own spot (a demo stretched further reaches where its pose cannot); clear of every other
+object that vision sees; and far from the spots play already used (Mitchell's best-candidate
+sampling, which fills an area evenly as attempts go on).
 
 Spots are the object's centre, not the gripper's: vision locates the object in each demo's first
-views, and its offset from the grasp waypoint (the object rides rigidly in the gripper) turns the
-demos' release waypoints into the object's drop-off spots and a chosen spot back into a release
-point. Needs nothing from the simulator: the demos, the cell's layout, the scene estimate of the
+views, and its offset from that demo's grasp waypoint (the object rides rigidly in the gripper)
+turns the demo's set-down waypoint into the object's drop-off spot and a chosen spot back into a
+release point. Needs nothing from the simulator: the demos, the cell's layout, the scene estimate of the
 two views and play's own earlier choices.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
-from tether.dropoff import grasp_waypoints, release_waypoints
+from tether.dropoff import grasp_waypoints, setdown_waypoint
+from tether.errors import TetherError
 from tether.perception.cell import Zone
 from tether.perception.estimator import SceneEstimator
+from tether.play.config import SpreadConfig
 from tether.play.record import AttemptRecord
+from tether.policies.tether import Relocate
 from tether.summary import DemoSummary
 from tether.tasks import TaskLibrary
 from tether.world import Observation
 
 FloatArray = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class SpreadConfig:
-    candidates: int = 8  # best-candidate sampling: draws per choice (1 = uniform in the box)
-    margin_m: float = 0.03  # gap between the set-down object and any other one, beyond both radii
-    # a spot stays this close to the warped demo's own: a demo stretched further reaches places its
-    # pose cannot (measured: shifted 7-16 cm to the fruit zone's far edge, the hand met the shelf's
-    # board and let the pineapple drop from 10 cm in 3 of 150 attempts)
-    max_shift_m: float = 0.05
-    # surfaces where play chooses the spot; on a shelf the hand reaches in level between boards, so a
-    # neighbour needs a lane wider than the objects, which this free-spot test does not model: there
-    # each warped demo keeps its own spot (and its drop-off check)
-    surfaces: tuple[str, ...] = ("table",)
+# measured on the 10 bowl-shelf-table demos: rim-grasp offsets lie within 2.5 cm of their median,
+# but for one demo (the bowl beside a shelf post) vision put the centre 6 cm off
+OFFSET_TOLERANCE_M = 0.03
 
 
 @dataclass(frozen=True)
 class DropoffRegion:
-    """Where a task may set its object down (a box of object centres), and the grasp → object offset."""
+    """Where a task may set its object down (a box of object centres), and each demo's grasp →
+    object offset (a rim grasp holds the bowl's centre ~8 cm from the gripper, in the direction
+    that demo grasped it)."""
 
     lo: FloatArray  # (x, y) corners of the box
     hi: FloatArray
     offset: FloatArray  # object centre − gripper (x, y), the median over the demos
+    offsets: Mapping[int, FloatArray] = field(default_factory=dict)  # per demo episode, where vision saw it
 
-    def release_point(self, spot: FloatArray) -> FloatArray:
-        """Where the gripper lets go for the object to stand at ``spot``."""
-        return np.asarray(spot, float) - self.offset
+    def offset_of(self, episode: int) -> FloatArray:
+        return self.offsets.get(episode, self.offset)
+
+    def release_point(self, spot: FloatArray, episode: int | None = None) -> FloatArray:
+        """Where the gripper lets go for the object to stand at ``spot`` (with that demo's grasp)."""
+        off = self.offset if episode is None else self.offset_of(episode)
+        return np.asarray(spot, float) - off
+
+    def spot_of(self, release: FloatArray, episode: int | None = None) -> FloatArray:
+        """Where the object stands when the gripper lets go at ``release``."""
+        off = self.offset if episode is None else self.offset_of(episode)
+        return np.asarray(release, float) + off
 
 
 def grasp_offset(demo: DemoSummary, estimator: SceneEstimator, role: str
                  ) -> tuple[FloatArray, float] | None:
     """Object centre − grasp waypoint (x, y) in a demo, and the object's radius, from vision on
-    the demo's first views."""
-    grasp = grasp_waypoints(demo.actions, demo.waypoint_idx)
-    if not grasp:
+    the demo's first views (the grasp is the last one before the set-down)."""
+    setdown = setdown_waypoint(demo.actions, demo.waypoint_idx)
+    grasps = [g for g in grasp_waypoints(demo.actions, demo.waypoint_idx) if setdown is None or g < setdown]
+    if not grasps:
         return None
     obj = estimator.estimate_images(demo.images).objects.get(role)
     if obj is None or obj.position is None:
         return None
-    offset = np.asarray(obj.position[:2], float) - np.asarray(demo.waypoints, float)[min(grasp), :2]
+    offset = np.asarray(obj.position[:2], float) - np.asarray(demo.waypoints, float)[max(grasps), :2]
     return offset, float(obj.radius or 0.0)
 
 
 def dropoff_region(demos: Sequence[DemoSummary], located: Sequence[tuple[FloatArray, float] | None],
                    zone: Zone | None = None) -> DropoffRegion | None:
-    """The zone, or the box of the demos' first releases, in object centres: the releases move by
-    the median grasp offset (vision's estimate of one demo's object centre can be centimetres
-    off; the median is not). None when vision never located the object, or, without a zone, when
-    fewer than two demos release anything or their spots span no area."""
-    known = [k for k in located if k is not None]
-    if not known:
+    """The zone, or the box of the demos' set-down spots (object centres, each demo's offset). The
+    median offset stands in for a demo vision did not locate, or located far from the others. None
+    when vision never located the object, or, without a zone, when fewer than two demos set it
+    down or their spots span no area."""
+    offsets = {d.episode: k[0] for d, k in zip(demos, located, strict=True) if k is not None}
+    if not offsets:
         return None
-    offset = np.median(np.array([k[0] for k in known]), axis=0)
+    median = np.median(np.array(list(offsets.values())), axis=0)
+    # one demo's view can mislead vision (a post hides part of the bowl): far from the others'
+    # offsets, a demo's own is not trusted and the median stands in
+    offsets = {e: o for e, o in offsets.items() if np.linalg.norm(o - median) <= OFFSET_TOLERANCE_M}
     if zone is not None:
-        return DropoffRegion(np.array([zone.x[0], zone.y[0]]), np.array([zone.x[1], zone.y[1]]), offset)
-    releases = []
+        return DropoffRegion(np.array([zone.x[0], zone.y[0]]), np.array([zone.x[1], zone.y[1]]), median,
+                             offsets)
+    spots = []
     for d in demos:
-        rel = release_waypoints(d.actions, d.waypoint_idx)
-        if rel:
-            releases.append(np.asarray(d.waypoints, float)[min(rel), :2])
-    if len(releases) < 2:
+        t = setdown_waypoint(d.actions, d.waypoint_idx)
+        if t is not None:
+            spots.append(np.asarray(d.waypoints, float)[t, :2] + offsets.get(d.episode, median))
+    if len(spots) < 2:
         return None
-    xy = np.array(releases) + offset
+    xy = np.array(spots)
     lo, hi = xy.min(axis=0), xy.max(axis=0)
     if np.any(hi - lo < 1e-3):
         return None
-    return DropoffRegion(lo, hi, offset)
+    return DropoffRegion(lo, hi, median, offsets)
 
 
 def choose_spot(region: DropoffRegion, used: Iterable[Sequence[float]],
@@ -170,10 +180,10 @@ class DropoffSpreader:
         return self._regions[task]
 
     def relocator(self, index: int, observation: Observation, task: str, recent: Sequence[AttemptRecord]
-                  ) -> Callable[[FloatArray], FloatArray | None] | None:
-        """For attempt ``index``: the map from a warped demo's release point to the one to use (a
-        free spot within ``max_shift_m`` of the demo's own, far from the spots used before), or
-        None where play keeps the demos' own spots (and their drop-off check)."""
+                  ) -> Relocate | None:
+        """For attempt ``index``: the map from a demo and its warped release point to the release
+        point to use (a free spot within ``max_shift_m`` of the demo's own, far from the spots used
+        before), or None where play keeps the demos' own spots (and their drop-off check)."""
         if not self.applies(task):
             return None
         region = self.region(task)
@@ -190,17 +200,18 @@ class DropoffSpreader:
                   if role != spec.role and o.position is not None]
         seed = [self.seed, index, 23]  # its own stream: the rest of the attempt draws as before
 
-        def relocate(release: FloatArray) -> FloatArray | None:
-            own = np.asarray(release, float) + region.offset
-            rng = np.random.default_rng(seed)  # the same draws for each demo the policy tries
+        def relocate(episode: int, release: FloatArray) -> FloatArray | None:
+            own = region.spot_of(release, episode)
+            rng = np.random.default_rng(seed)  # the same draws whichever demo the policy tries
             spot = choose_spot(region, used, others, rng, self.cfg, near=(own, self.cfg.max_shift_m))
-            return None if spot is None else region.release_point(spot)
+            return None if spot is None else region.release_point(spot, episode)
 
         return relocate
 
-    def spot(self, task: str, release_at: Sequence[float]) -> tuple[float, float]:
-        """Where the object stands when the gripper lets go at ``release_at``."""
+    def spot(self, task: str, episode: int, release_at: Sequence[float]) -> tuple[float, float]:
+        """Where the object stands when demo ``episode``'s gripper lets go at ``release_at``."""
         region = self.region(task)
-        assert region is not None
-        xy = np.asarray(release_at, float) + region.offset
+        if region is None:
+            raise TetherError(f"{task}: no drop-off region, so no relocated placement to locate")
+        xy = region.spot_of(np.asarray(release_at, float), episode)
         return float(xy[0]), float(xy[1])

@@ -32,6 +32,7 @@ class DemoDiagnostics:
     feasible: bool
     reason: str | None
     score: float  # Σ‖W − W̃‖ (inf when infeasible)
+    release_at: tuple[float, float] | None = None  # a relocated set-down's release point (x, y)
 
 
 @dataclass

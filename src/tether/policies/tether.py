@@ -4,9 +4,10 @@ For each candidate demo the keypoints of its initial left/right images are match
 current left/right images, triangulated into target waypoints W̃, and checked (ray gap, workspace,
 optional cross-view consistency, drop-off). Among the feasible demos the one whose waypoints
 moved least, score = Σ‖W − W̃‖, is warped onto W̃ and re-timed. A caller may move a placement
-on a fixed surface elsewhere on it (``relocate``: given the warped demo's release point it returns
-another, and the waypoints from the release on shift there; the demo's own drop-off spot then needs
-no check). The plan comes with diagnostics for every demo.
+on a fixed surface elsewhere on it (``relocate``: given a demo and its warped release point it
+returns another, or None and the demo is infeasible; the waypoints from the set-down on shift
+there, and the demo's own drop-off spot needs no check). The plan comes with diagnostics for every
+demo.
 It sees an :class:`~tether.world.Observation` and nothing else of the world.
 """
 
@@ -21,7 +22,7 @@ from numpy.typing import NDArray
 
 from tether.correspondence.base import Matcher, MatchResult, View
 from tether.correspondence.feature_cache import FeatureCache
-from tether.dropoff import check_dropoffs, release_waypoints, shift_dropoff
+from tether.dropoff import check_dropoffs, release_waypoints, setdown_waypoint, shift_dropoff
 from tether.errors import TetherError
 from tether.geometry import triangulate_midpoint
 from tether.policies.base import DemoDiagnostics, NoFeasibleDemoError, Plan, PolicyConfig
@@ -29,6 +30,8 @@ from tether.safety import check_cross_view, check_ray_gaps, check_speed, check_w
 from tether.summary import DemoSummary
 from tether.warping import warp_trajectory
 from tether.world import Observation
+
+Relocate = Callable[[int, NDArray[np.float64]], NDArray[np.float64] | None]  # (demo, release xy) -> xy
 
 
 class TetherPolicy:
@@ -151,10 +154,12 @@ class TetherPolicy:
         return check_cross_view(demo_distance, scene, np.abs(offset - demo_offset), self.config.limits)
 
     def assess(self, observation: Observation, candidates: Sequence[int] | None = None,
-               check_dropoff: bool = True) -> tuple[list[DemoDiagnostics], dict[str, float]]:
+               relocate: Relocate | None = None) -> tuple[list[DemoDiagnostics], dict[str, float]]:
         """Diagnostics of every (candidate) demo against the observation, in demo order.
 
-        ``check_dropoff=False`` when the plan will be relocated (the caller checks its spot).
+        With ``relocate`` each feasible demo's set-down gets its release point from it (the
+        demo's own drop-off spot is not checked: the caller checks the spot it gives), and a demo
+        it refuses is infeasible, so a caller picking the best k sees only demos that can place.
         """
         obs = self.views(observation)
         pool = self.demos if candidates is None else [d for d in self.demos if d.episode in set(candidates)]
@@ -164,19 +169,26 @@ class TetherPolicy:
         t0 = time.perf_counter()
         matches = self._match_all(pool, obs)
         clock["matching"] += time.perf_counter() - t0
-        return [self._assess(d, obs, clock, m, check_dropoff)
-                for d, m in zip(pool, matches, strict=True)], clock
+        diags = [self._assess(d, obs, clock, m, relocate is None) for d, m in zip(pool, matches, strict=True)]
+        if relocate is not None:
+            for d, g in zip(pool, diags, strict=True):
+                t = setdown_waypoint(d.actions, d.waypoint_idx)
+                if not g.feasible or t is None:
+                    continue
+                xy = relocate(d.episode, g.targets[t, :2].copy())
+                if xy is None:
+                    g.feasible, g.reason, g.score = False, "no free drop-off spot near its own", np.inf
+                else:
+                    g.release_at = (float(xy[0]), float(xy[1]))
+        return diags, clock
 
     def plan(self, observation: Observation, candidates: Sequence[int] | None = None,
-             diagnostics: Sequence[DemoDiagnostics] | None = None,
-             relocate: Callable[[NDArray[np.float64]], NDArray[np.float64] | None] | None = None) -> Plan:
+             diagnostics: Sequence[DemoDiagnostics] | None = None, relocate: Relocate | None = None) -> Plan:
         """The warped plan from the best feasible demo; raises :class:`NoFeasibleDemoError`.
 
         ``diagnostics`` from an earlier :meth:`assess` of the same observation skip the matching
-        (assessed with ``check_dropoff=False`` when relocating). ``relocate`` maps the warped demo's
-        first release point (x, y) to the one to use, or to None (no free spot for this demo: it
-        is infeasible, the next is tried); the waypoints from that release on shift horizontally by
-        one offset, and the plan's ``release_at`` says where.
+        (assessed with the same ``relocate``). A relocated demo's waypoints from the set-down on
+        shift horizontally to its ``release_at``, which the plan keeps.
         A warped plan that breaks a limit (workspace, speed) marks its demo infeasible and the next
         best is warped; the plan keeps every demo's diagnostics and the time all of it took.
         """
@@ -184,7 +196,7 @@ class TetherPolicy:
             diags = list(diagnostics)
             clock = {"matching": 0.0, "triangulation": 0.0, "warping": 0.0}
         else:
-            diags, clock = self.assess(observation, candidates, relocate is None)
+            diags, clock = self.assess(observation, candidates, relocate)
         feasible = sorted((g for g in diags if g.feasible), key=lambda g: g.score)
         if not feasible:
             reasons = "; ".join(f"demo {g.episode}: {g.reason}" for g in diags[:3])
@@ -192,15 +204,10 @@ class TetherPolicy:
         reason = ""
         for best in feasible:
             demo = next(d for d in self.demos if d.episode == best.episode)
-            targets, release_at = best.targets, None
-            release = release_waypoints(demo.actions, demo.waypoint_idx)
-            if relocate is not None and release:
-                release_at = relocate(targets[min(release), :2].copy())
-                if release_at is None:
-                    reason = "no free drop-off spot near its own"
-                    best.feasible, best.reason, best.score = False, reason, np.inf
-                    continue
-                targets = shift_dropoff(targets, release, np.asarray(release_at, float))
+            targets = best.targets
+            if best.release_at is not None:
+                targets = shift_dropoff(targets, setdown_waypoint(demo.actions, demo.waypoint_idx),
+                                        np.asarray(best.release_at, float))
             t0 = time.perf_counter()
             res = warp_trajectory(demo.actions, demo.waypoint_idx, targets, retime=self.config.retime)
             clock["warping"] += time.perf_counter() - t0
@@ -208,7 +215,7 @@ class TetherPolicy:
                 res.actions[:, :3], self.config.control_hz, self.config.limits)
             if why is None:
                 return Plan(res.actions, best.episode, res.waypoint_idx, targets, diags, clock,
-                            None if release_at is None else (float(release_at[0]), float(release_at[1])))
+                            best.release_at)
             best.feasible, best.reason, best.score = False, why, np.inf
             reason = why
         raise NoFeasibleDemoError(f"no safe plan ({reason})", diags)

@@ -27,6 +27,7 @@ from tether.config_fields import unknown as _unknown
 from tether.config_fields import vector as _vec
 from tether.errors import ConfigError
 from tether.perception.cell import CellLayout, Surface, Zone
+from tether.tasks import ROLES
 from tether.world import Workspace
 
 CAMERA_DRIVERS = ("realsense", "opencv")
@@ -174,10 +175,10 @@ def _parse_layout(d: dict[str, Any], workspace: Workspace) -> CellLayout:
         reach.append(r)
     floor = _num(d.get("container_floor", 0.01), f"{p}.container_floor", lo=0.0)
     return CellLayout(tuple(surfaces), reach[0], reach[1], container_floor=floor,
-                      zones=_parse_zones(d.get("zones", []), surfaces))
+                      zones=_parse_zones(d.get("zones", []), surfaces, reach))
 
 
-def _parse_zones(raw: Any, surfaces: list[Surface]) -> tuple[Zone, ...]:
+def _parse_zones(raw: Any, surfaces: list[Surface], reach: list[tuple[float, float]]) -> tuple[Zone, ...]:
     """``[[layout.zones]]``: where play may set a role's object down on a surface (its centre)."""
     p = "layout.zones"
     if not isinstance(raw, list):
@@ -191,14 +192,18 @@ def _parse_zones(raw: Any, surfaces: list[Surface]) -> tuple[Zone, ...]:
         surface = next((s for s in surfaces if s.name == name), None)
         if surface is None:
             raise ConfigError(f"{zp}.surface: no surface named {name!r} (have {[s.name for s in surfaces]})")
-        if not isinstance(role, str) or not role:
-            raise ConfigError(f"{zp}.role: must be a role such as 'fruit' or 'container', got {role!r}")
+        if role not in ROLES:
+            raise ConfigError(f"{zp}.role: must be one of {', '.join(ROLES)}, got {role!r}")
         if any((o.surface, o.role) == (name, role) for o in zones):
             raise ConfigError(f"{zp}: a second zone for the {role} on the {name}")
         x, y = _interval(_req(z, "x", zp), f"{zp}.x"), _interval(_req(z, "y", zp), f"{zp}.y")
         if not (surface.contains(np.array([x[0], y[0]])) and surface.contains(np.array([x[1], y[1]]))):
             raise ConfigError(f"{zp}: x {list(x)}, y {list(y)} reaches beyond the {name}'s extent "
                               f"x {list(surface.x)}, y {list(surface.y)}")
+        if name == surfaces[0].name and not (reach[0][0] <= x[0] and x[1] <= reach[0][1]
+                                             and reach[1][0] <= y[0] and y[1] <= reach[1][1]):
+            raise ConfigError(f"{zp}: x {list(x)}, y {list(y)} reaches beyond the tasks' reach on the table "
+                              f"(layout.reach_x {list(reach[0])}, reach_y {list(reach[1])})")
         zones.append(Zone(name, role, x, y))
     return tuple(zones)
 
