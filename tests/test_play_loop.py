@@ -289,10 +289,7 @@ def test_spread_dropoffs_set_the_object_down_where_play_chose(setup, tmp_path):
     assert placed and region is not None
     for r in placed:
         spot = np.array(r.act.place_at)
-        # in the zone, or (a demo whose own spot lies outside it, every draw blocked) next to it
-        near = cfg.spread.max_shift_m
-        assert isinstance(r.act.place_at, tuple)
-        assert np.all(spot >= region.lo - near) and np.all(spot <= region.hi + near)
+        assert isinstance(r.act.place_at, tuple) and np.all(spot >= region.lo) and np.all(spot <= region.hi)
         if r.truth.success:
             fruit = np.array(r.truth.scene["pineapple"]["position"][:2])
             assert np.linalg.norm(fruit - spot) < 0.04

@@ -108,9 +108,11 @@ def test_near_keeps_the_spot_within_the_shift_of_the_demo_own():
     for _ in range(30):
         s = choose_spot(BOX, [[0.41, -0.29]], [], rng, near=(own, 0.03))
         assert np.linalg.norm(s - own) <= 0.03 + 1e-9 and np.all(s >= BOX.lo) and np.all(s <= BOX.hi)
-    outside = np.array([0.6, -0.25])  # the demo's own spot beyond the zone: only it is left
-    np.testing.assert_allclose(choose_spot(BOX, [], [], rng, near=(outside, 0.05)), outside)
-    assert choose_spot(BOX, [], [(outside, 0.1)], rng, near=(outside, 0.05)) is None
+    inside = np.array([0.45, -0.25])
+    np.testing.assert_allclose(choose_spot(BOX, [], [], rng, near=(inside, 0.0)), inside)  # no room: its own
+    assert choose_spot(BOX, [], [(inside, 0.1)], rng, near=(inside, 0.05)) is None  # the fruit is there
+    far = np.array([0.6, -0.25])  # the demo's own spot 10 cm beyond the zone: no spot at all
+    assert choose_spot(BOX, [], [], rng, near=(far, 0.05)) is None
 
 
 def test_shift_moves_every_waypoint_from_the_release_on_and_keeps_heights():

@@ -119,7 +119,8 @@ def choose_spot(region: DropoffRegion, used: Iterable[Sequence[float]],
     """A free (x, y) in the region: of ``cfg.candidates`` uniform draws that keep each obstacle
     (centre, least distance) clear, the one farthest from every ``used`` spot; None when no draw
     is clear. With ``near`` (centre, radius) the draws keep within the radius of the centre, and
-    the centre itself is a candidate too."""
+    the centre itself is a candidate too if it lies in the region (a warped demo whose own spot is
+    far outside it, e.g. after a bad match of the drop-off keypoint, gets no spot)."""
     cfg = cfg or SpreadConfig()
     if cfg.candidates < 1:
         raise ValueError(f"candidates must be >= 1, got {cfg.candidates}")
@@ -132,7 +133,7 @@ def choose_spot(region: DropoffRegion, used: Iterable[Sequence[float]],
         draws = rng.uniform(lo, hi, size=(cfg.candidates * 4, 2))  # spares for the obstacles
         if near is not None:
             draws = draws[np.linalg.norm(draws - centre, axis=1) <= radius][: cfg.candidates]
-    if near is not None:
+    if near is not None and np.all(centre >= region.lo) and np.all(centre <= region.hi):
         draws = np.vstack([draws, centre[None]])
     for c, distance in obstacles:
         draws = draws[np.linalg.norm(draws - np.asarray(c, float)[:2], axis=1) >= distance]
