@@ -8,7 +8,7 @@
 task=$1
 cd /work/main
 export MUJOCO_GL=egl
-export PYTHONPATH=/work/wt/s12/src
+export PYTHONPATH=/work/wt/s12b/src
 P="--data runs/bench/s12/play_spread_s1/play --data runs/bench/s12/play_spread_s2/play"
 W=runs/downstream/s12
 mkdir -p $W/logs
