@@ -35,10 +35,15 @@ class DropoffConfig:
     change: ChangeConfig = field(default_factory=lambda: ChangeConfig(floor=12.0))  # see tether.change
 
 
+def _toggles(actions: NDArray[np.float64], waypoint_idx: NDArray[np.int64], closes: bool) -> list[int]:
+    """Positions in ``waypoint_idx`` where the gripper closes (``closes``) or opens there."""
+    shut = actions[:, 7] >= 0.5
+    return [t for t, i in enumerate(waypoint_idx) if 0 < i < len(shut) and shut[i - 1] != closes == shut[i]]
+
+
 def release_waypoints(actions: NDArray[np.float64], waypoint_idx: NDArray[np.int64]) -> list[int]:
     """Positions in ``waypoint_idx`` where the gripper opens (closed before, open from there)."""
-    g = actions[:, 7]
-    return [t for t, i in enumerate(waypoint_idx) if 0 < i < len(g) and g[i - 1] >= 0.5 > g[i]]
+    return _toggles(actions, waypoint_idx, closes=False)
 
 
 def setdown_waypoint(actions: NDArray[np.float64], waypoint_idx: NDArray[np.int64]) -> int | None:
@@ -50,8 +55,7 @@ def setdown_waypoint(actions: NDArray[np.float64], waypoint_idx: NDArray[np.int6
 
 def grasp_waypoints(actions: NDArray[np.float64], waypoint_idx: NDArray[np.int64]) -> list[int]:
     """Positions in ``waypoint_idx`` where the gripper closes (open before, closed from there)."""
-    g = actions[:, 7]
-    return [t for t, i in enumerate(waypoint_idx) if 0 < i < len(g) and g[i - 1] < 0.5 <= g[i]]
+    return _toggles(actions, waypoint_idx, closes=True)
 
 
 def disc(shape: tuple[int, int], center: NDArray[np.float64], radius: float) -> BoolArray:

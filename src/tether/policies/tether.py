@@ -7,8 +7,7 @@ moved least, score = Σ‖W − W̃‖, is warped onto W̃ and re-timed. A calle
 on a fixed surface elsewhere on it (``relocate``: given a demo and its warped release point it
 returns another, or None and the demo is infeasible; the waypoints from the set-down on shift
 there, and the demo's own drop-off spot needs no check). The plan comes with diagnostics for every
-demo.
-It sees an :class:`~tether.world.Observation` and nothing else of the world.
+demo. It sees an :class:`~tether.world.Observation` and nothing else of the world.
 """
 
 from __future__ import annotations
