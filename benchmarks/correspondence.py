@@ -284,8 +284,14 @@ def main() -> None:
     for b in bench.run:  # one file per backend, so backends can be run at different times
         per = {g: r[b] for g, r in results.items()}
         blob = json.dumps({"meta": meta, "results": per}, indent=1)
-        (args.out / f"correspondence_{b.replace(':', '+')}.json").write_text(blob)
+        (args.out / f"correspondence_{file_label(b)}.json").write_text(blob)
     combine(args.out)
+
+
+def file_label(backend: str) -> str:
+    """A backend spec as a file-name part: settings and weight paths (``dense:weights=a/b.pt``)
+    keep their text with ``:`` and ``/`` turned into ``+``."""
+    return backend.replace(":", "+").replace("/", "+")
 
 
 def combine(out: Path) -> None:
