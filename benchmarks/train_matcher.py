@@ -1,6 +1,6 @@
 """Train the ``dense`` matcher in the simulated world, from procedural fruits and containers.
 
-    python benchmarks/train_matcher.py [--out runs/matcher] [--steps 2000] [--seed 0]
+    python benchmarks/train_matcher.py [--out runs/matcher] [--steps 8000] [--seed 0]
         [--weights src/tether/correspondence/weights/dense.pt]
 
 1. Renders procedural worlds (``tether.sim.matcher_data``; the evaluation variants apple,
@@ -141,9 +141,9 @@ def main() -> None:
     ap.add_argument("--weights", type=Path, default=Path("src/tether/correspondence/weights") / WEIGHTS_FILE)
     ap.add_argument("--log", type=Path, default=Path("benchmarks/results/correspondence/train_log.jsonl"))
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--worlds", type=int, default=140)
+    ap.add_argument("--worlds", type=int, default=280)
     ap.add_argument("--layouts", type=int, default=4)
-    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--steps", type=int, default=8000)
     ap.add_argument("--pairs", type=int, default=4)
     ap.add_argument("--crop", type=int, default=96, help="half-size crop side (multiple of 16)")
     ap.add_argument("--queries", type=int, default=96)
