@@ -53,18 +53,20 @@ class DropoffRegion:
     offset: FloatArray  # object centre − gripper (x, y), the median over the demos
     offsets: Mapping[int, FloatArray] = field(default_factory=dict)  # per demo episode, where vision saw it
 
-    def offset_of(self, episode: int) -> FloatArray:
-        return self.offsets.get(episode, self.offset)
+    def offset_of(self, episode: int | None) -> FloatArray:
+        """That demo's offset where vision saw its object, else (or with no demo) the median."""
+        return self.offset if episode is None else self.offsets.get(episode, self.offset)
+
+    def contains(self, xy: FloatArray) -> bool:
+        return bool(np.all(np.asarray(xy) >= self.lo) and np.all(np.asarray(xy) <= self.hi))
 
     def release_point(self, spot: FloatArray, episode: int | None = None) -> FloatArray:
         """Where the gripper lets go for the object to stand at ``spot`` (with that demo's grasp)."""
-        off = self.offset if episode is None else self.offset_of(episode)
-        return np.asarray(spot, float) - off
+        return np.asarray(spot, float) - self.offset_of(episode)
 
     def spot_of(self, release: FloatArray, episode: int | None = None) -> FloatArray:
         """Where the object stands when the gripper lets go at ``release``."""
-        off = self.offset if episode is None else self.offset_of(episode)
-        return np.asarray(release, float) + off
+        return np.asarray(release, float) + self.offset_of(episode)
 
 
 def grasp_offset(demo: DemoSummary, estimator: SceneEstimator, role: str
@@ -133,7 +135,7 @@ def choose_spot(region: DropoffRegion, used: Iterable[Sequence[float]],
         draws = rng.uniform(lo, hi, size=(cfg.candidates * 4, 2))  # spares for the obstacles
         if near is not None:
             draws = draws[np.linalg.norm(draws - centre, axis=1) <= radius][: cfg.candidates]
-    if near is not None and np.all(centre >= region.lo) and np.all(centre <= region.hi):
+    if near is not None and region.contains(centre):
         draws = np.vstack([draws, centre[None]])
     for c, distance in obstacles:
         draws = draws[np.linalg.norm(draws - np.asarray(c, float)[:2], axis=1) >= distance]
