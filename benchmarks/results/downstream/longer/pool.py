@@ -1,11 +1,13 @@
 """Pool the committed per-trial logs of this folder into ``pooled.json`` and print the table:
 ``python benchmarks/results/downstream/longer/pool.py`` (reads only the files beside it)."""
 import json
+import sys
 from pathlib import Path
 
-from tether.play.stats import wilson
-
 here = Path(__file__).parent
+sys.path.insert(0, str(here.parent))
+from pooling import pool, success_bars  # noqa: E402  (../pooling.py, shared with ../spread/pool.py)
+
 PTB, BTS = "pineapple-table-bowl", "bowl-table-shelf"
 
 
@@ -65,11 +67,7 @@ CURVE = {task: [(500, "dp-play-30k"), (1000, "dp-play2runs-30k")] for task in (P
 rows = []
 for task, name, files, colour in ROWS:
     logs = [json.loads((here / "trials" / f).read_text()) for f in files]
-    per_seed = [sum(int(r["success"]) for r in d["results"]) for d in logs]
-    k, n = sum(per_seed), sum(len(d["results"]) for d in logs)
-    lo, hi = wilson(k, n)
-    rows.append({"task": task, "row": name, "successes": k, "trials": n, "success_rate": k / n,
-                 "ci95": [lo, hi], "per_seed": per_seed, "files": files, "colour": colour})
+    rows.append({"task": task, "row": name, **pool(logs), "files": files, "colour": colour})
 tasks = list(dict.fromkeys(r["task"] for r in rows))
 # each curve point is the pooled row of the same files (seeds 0-4)
 curve = {task: [{"attempts": attempts, **{k: r[k] for k in ("successes", "trials", "success_rate", "ci95")}}
@@ -82,27 +80,12 @@ for r in rows:
     print(f"| {r['task']} | {r['row']} | {r['successes']}/{r['trials']} | {r['success_rate']:.2f} | "
           f"{r['ci95'][0]:.2f}-{r['ci95'][1]:.2f} | {r['per_seed']} |")
 
+success_bars(rows, here / "pooled.png")
+
 import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-
-fig, axes = plt.subplots(len(tasks), 1, figsize=(7.5, 1.0 + 0.45 * len(rows)), squeeze=False,
-                         gridspec_kw={"height_ratios": [sum(r["task"] == t for r in rows) for t in tasks]})
-for ax, task in zip(axes[:, 0], tasks, strict=True):
-    mine = [r for r in rows if r["task"] == task]
-    rates = [r["success_rate"] for r in mine]
-    err = [[r["success_rate"] - r["ci95"][0] for r in mine], [r["ci95"][1] - r["success_rate"] for r in mine]]
-    ax.barh(range(len(mine)), rates, xerr=err, color=[r["colour"] for r in mine], capsize=3)
-    ax.set_yticks(range(len(mine)), [f"{r['row']}  {r['successes']}/{r['trials']}" for r in mine], fontsize=8)
-    ax.axvline(0.8, color="k", ls="--", lw=0.8)
-    ax.text(0.805, -0.6, "target 0.8", fontsize=7)
-    ax.set_xlim(0, 1.02)
-    ax.invert_yaxis()
-    ax.set_title(task, fontsize=9)
-axes[-1, 0].set_xlabel("success (95 % Wilson interval)")
-fig.tight_layout()
-fig.savefig(here / "pooled.png", dpi=120)
 
 fig, ax = plt.subplots(figsize=(5.5, 3.2))
 for (task, pts), colour in zip(curve.items(), ("C0", "C1"), strict=True):

@@ -12,95 +12,50 @@ and ``pooled.png`` and prints the tables; a row whose logs are not all there is 
 """
 
 import json
+import sys
 from pathlib import Path
 
-from tether.play.stats import wilson
-
 HERE = Path(__file__).parent
+sys.path.insert(0, str(HERE.parent))
+from pooling import pool, success_bars  # noqa: E402  (../pooling.py, shared with ../longer/pool.py)
+
 LONGER = HERE.parent / "longer" / "trials"
 COVERAGE = HERE.parent.parent / "play_s12" / "coverage_s1s2"
 PTB, BTS = "pineapple-table-bowl", "bowl-table-shelf"
 S5 = (0, 1, 2, 3, 4)
 BINS = ((0.0, 0.04), (0.04, 0.06), (0.06, 1.0))
+SPREAD, SPOTS = "spread-s1+s2", "demo-spots-s1+s2"  # the play layouts a row's trial distances refer to
+WARM, FIRST = "30000 + 30000 steps", "30000 steps"
 
 
-def files(folder: Path, task: str, row: str, which: tuple[int, ...] = S5) -> list[Path]:
-    return [folder / f"{task}-{row}-seed{s}.json" for s in which]
+def row(
+    task: str, label: str, folder: Path, name: str, layouts: str, colour: str, which: tuple[int, ...] = S5
+) -> tuple[str, str, list[Path], str, str]:
+    """(task, label, its logs, which play layouts its trials' distances refer to, colour)."""
+    return task, label, [folder / f"{task}-{name}-seed{s}.json" for s in which], layouts, colour
 
 
-# (task, label, logs, which play layouts its trials' distances refer to, colour)
+MINE = HERE / "trials"
 ROWS = [
-    (
+    row(PTB, f"dp-play, spread drop-offs, {WARM}", MINE, "dp-spread-warm60k", SPREAD, "C6"),
+    row(PTB, f"dp-play, demo spots, {WARM}", LONGER, "dp-play2runs-warm60k", SPOTS, "C0"),
+    row(PTB, f"dp-demos156 (scripted), {WARM}", LONGER, "dp-demos156-warm60k", SPREAD, "C3"),
+    row(PTB, f"dp-play, spread drop-offs, {FIRST}", MINE, "dp-spread-30k", SPREAD, "C6"),
+    row(PTB, f"dp-play, demo spots, {FIRST}", LONGER, "dp-play2runs-30k", SPOTS, "C0"),
+    row(
         PTB,
-        "dp-play, spread drop-offs, 30000 + 30000 steps",
-        files(HERE / "trials", PTB, "dp-spread-warm60k"),
-        "spread-s1+s2",
-        "C6",
-    ),
-    (
-        PTB,
-        "dp-play, demo spots, 30000 + 30000 steps",
-        files(LONGER, PTB, "dp-play2runs-warm60k"),
-        "demo-spots-s1+s2",
-        "C0",
-    ),
-    (
-        PTB,
-        "dp-demos156 (scripted), 30000 + 30000 steps",
-        files(LONGER, PTB, "dp-demos156-warm60k"),
-        "spread-s1+s2",
+        f"dp-demos156 (scripted), {FIRST} (seeds 0-2)",
+        LONGER,
+        "dp-demos156-30k",
+        SPREAD,
         "C3",
+        (0, 1, 2),
     ),
-    (
-        PTB,
-        "dp-play, spread drop-offs, 30000 steps",
-        files(HERE / "trials", PTB, "dp-spread-30k"),
-        "spread-s1+s2",
-        "C6",
-    ),
-    (
-        PTB,
-        "dp-play, demo spots, 30000 steps",
-        files(LONGER, PTB, "dp-play2runs-30k"),
-        "demo-spots-s1+s2",
-        "C0",
-    ),
-    (
-        PTB,
-        "dp-demos156 (scripted), 30000 steps (seeds 0-2)",
-        files(LONGER, PTB, "dp-demos156-30k", (0, 1, 2)),
-        "spread-s1+s2",
-        "C3",
-    ),
-    (
-        BTS,
-        "dp-play, spread drop-offs, 30000 steps",
-        files(HERE / "trials", BTS, "dp-spread-30k"),
-        "spread-s1+s2",
-        "C6",
-    ),
-    (
-        BTS,
-        "dp-play, demo spots, 30000 steps",
-        files(LONGER, BTS, "dp-play2runs-30k"),
-        "demo-spots-s1+s2",
-        "C0",
-    ),
-    (BTS, "dp-demos171 (scripted), 30000 steps", files(LONGER, BTS, "dp-demos171-30k"), "spread-s1+s2", "C3"),
-    (
-        BTS,
-        "dp-play, spread drop-offs, 30000 + 30000 steps",
-        files(HERE / "trials", BTS, "dp-spread-warm60k"),
-        "spread-s1+s2",
-        "C6",
-    ),
-    (
-        BTS,
-        "dp-play, demo spots, 30000 + 30000 steps",
-        files(LONGER, BTS, "dp-play2runs-warm60k"),
-        "demo-spots-s1+s2",
-        "C0",
-    ),
+    row(BTS, f"dp-play, spread drop-offs, {FIRST}", MINE, "dp-spread-30k", SPREAD, "C6"),
+    row(BTS, f"dp-play, demo spots, {FIRST}", LONGER, "dp-play2runs-30k", SPOTS, "C0"),
+    row(BTS, f"dp-demos171 (scripted), {FIRST}", LONGER, "dp-demos171-30k", SPREAD, "C3"),
+    row(BTS, f"dp-play, spread drop-offs, {WARM}", MINE, "dp-spread-warm60k", SPREAD, "C6"),
+    row(BTS, f"dp-play, demo spots, {WARM}", LONGER, "dp-play2runs-warm60k", SPOTS, "C0"),
 ]
 
 
@@ -116,29 +71,18 @@ def pooled_row(task: str, label: str, logs: list[Path], layouts: str, colour: st
     }
     if missing:
         return {**out, "missing": missing}
-    nearest = json.loads((COVERAGE / f"coverage_{task}.json").read_text())["runs"][layouts][
-        "nearest_per_trial_m"
-    ]
-    per_seed, hits = [], []
-    for p in logs:
-        d = json.loads(p.read_text())
+    runs = json.loads((COVERAGE / f"coverage_{task}.json").read_text())["runs"]
+    nearest = runs[layouts]["nearest_per_trial_m"]
+    data = [json.loads(p.read_text()) for p in logs]
+    hits = []
+    for p, d in zip(logs, data, strict=True):
         assert d["task"] == task and d["trials"] == 20, p
-        per_seed.append(sum(int(r["success"]) for r in d["results"]))
         hits += [(d["seed"] * 20 + r["trial"], bool(r["success"])) for r in d["results"]]
-    k, n = sum(per_seed), len(hits)
     bins = []
     for lo, hi in BINS:
         inside = [ok for i, ok in hits if lo <= nearest[i] < hi]
         bins.append({"from_m": lo, "to_m": hi, "trials": len(inside), "successes": sum(inside)})
-    return {
-        **out,
-        "successes": k,
-        "trials": n,
-        "success_rate": k / n,
-        "ci95": list(wilson(k, n)),
-        "per_seed": per_seed,
-        "by_distance": bins,
-    }
+    return {**out, **pool(data), "by_distance": bins}
 
 
 def main() -> None:
@@ -162,39 +106,8 @@ def main() -> None:
     print("\n(distance bins: to the spread runs' layouts, except the demo-spot rows: to theirs)")
 
     done = [r for r in rows if "missing" not in r]
-    if not done:
-        return
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    tasks = list(dict.fromkeys(r["task"] for r in done))
-    fig, axes = plt.subplots(
-        len(tasks),
-        1,
-        figsize=(7.5, 1.2 + 0.5 * len(done)),
-        squeeze=False,
-        gridspec_kw={"height_ratios": [sum(r["task"] == t for r in done) for t in tasks]},
-    )
-    for ax, task in zip(axes[:, 0], tasks, strict=True):
-        mine = [r for r in done if r["task"] == task]
-        rates = [r["success_rate"] for r in mine]
-        err = [
-            [r["success_rate"] - r["ci95"][0] for r in mine],
-            [r["ci95"][1] - r["success_rate"] for r in mine],
-        ]
-        ax.barh(range(len(mine)), rates, xerr=err, color=[r["colour"] for r in mine], capsize=3)
-        ax.set_yticks(
-            range(len(mine)), [f"{r['row']}  {r['successes']}/{r['trials']}" for r in mine], fontsize=8
-        )
-        ax.axvline(0.8, color="k", ls="--", lw=0.8)
-        ax.set_xlim(0, 1.02)
-        ax.invert_yaxis()
-        ax.set_title(task, fontsize=9)
-    axes[-1, 0].set_xlabel("success (95 % Wilson interval); dashed: the 0.8 target")
-    fig.tight_layout()
-    fig.savefig(HERE / "pooled.png", dpi=120)
+    if done:
+        success_bars(done, HERE / "pooled.png")
 
 
 if __name__ == "__main__":
