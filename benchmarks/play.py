@@ -5,7 +5,8 @@
         [--workers N [--address auto|ray://HOST:10001]]
 
 ``--stack vision`` (the default) is the non-privileged stack: vision planner, judge and detector,
-sift correspondences, noisy cameras; ``--stack privileged`` is the simulator's stand-ins
+the default matcher's correspondences (``dense`` where torch is installed, else ``sift``;
+``--correspondence`` picks another), noisy cameras; ``--stack privileged`` is the simulator's stand-ins
 (symbolic planner, sim judge, sim detector). ``--planner/--evaluator/--detector`` override.
 
 Resumable: rerunning with the same --out continues the same run (its settings must match).

@@ -4,9 +4,10 @@
         [--attempts 40] [--trials 10] [--results benchmarks/results/scale]
 
 * ``play``: play with its defaults (``PlayConfig``: today the vision planner, judge and detector
-  with sift correspondences; ``--stack privileged`` for the simulator's stand-ins), the default
-  scene and 10 demos per task, for ``--attempts`` attempts from a fresh run folder, once per
-  worker count (1 is the sequential loop in this process, no Ray). Rates: attempts over
+  with the default matcher, dense where torch is installed; ``--stack privileged`` for the
+  simulator's stand-ins), the default scene and 10 demos per task, for ``--attempts`` attempts
+  from a fresh run folder, once per worker count (1 is the sequential loop in this process, no
+  Ray). Rates: attempts over
   the run's own clock (from the driver's start to its last commit, the play report's
   definition), and end to end (Ray start and world building included).
 * ``table``: a policy table of tether + sift with 10 demos on the six play tasks, ``--trials``

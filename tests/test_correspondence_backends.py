@@ -281,6 +281,18 @@ def test_registry_names_and_errors():
         make_matcher("sift", not_a_parameter=1)
 
 
+def test_default_matcher_is_dense_with_torch_and_sift_without(monkeypatch):
+    import importlib.util
+
+    from tether.correspondence import registry
+
+    assert registry.default_matcher() == "dense"  # the dev install has torch
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "torch" else real(name, *a))
+    assert registry.default_matcher() == "sift"
+
+
 def test_register_matcher_hook():
     class Echo:
         name = "echo-test"

@@ -259,11 +259,12 @@ def test_a_success_that_needed_an_intervention_does_not_join_the_library(setup, 
 
 
 def test_play_that_sees_for_itself(setup, tmp_path):
-    """The non-privileged stack: vision planner, judge and detector, sift correspondences; the
-    simulator only scores (the truth in each record), and every record says so."""
+    """The non-privileged stack: vision planner, judge and detector, the dense matcher's
+    correspondences (torch is installed here); the simulator only scores (the truth in each
+    record), and every record says so."""
     demos, lib = setup
     cfg = PlayConfig(out=tmp_path, attempts=2, seed=2, demos=demos, library=lib, demos_per_task=2)
-    assert (cfg.planner, cfg.evaluator, cfg.detector, cfg.correspondence) == ("vision",) * 3 + ("sift",)
+    assert (cfg.planner, cfg.evaluator, cfg.detector, cfg.correspondence) == ("vision",) * 3 + ("dense",)
     _, stats = _run(cfg)
     recs = read_log(tmp_path / LOG_NAME)
     assert stats.attempts == 2 and stats.privileged_attempts == 0

@@ -13,6 +13,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from tether import cli_robot as robot_cli
+from tether.correspondence.registry import default_matcher
 from tether.errors import TetherError
 from tether.learn.config import TrainConfig
 from tether.play.config import defaults as play_defaults
@@ -32,6 +33,10 @@ console = Console(stderr=True)
 
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="Scene config (TOML).")]
 VariantOpt = Annotated[str | None, typer.Option("--variant", help="apple, strawberry, basket, cup")]
+CorrespondenceOpt = Annotated[str, typer.Option("--correspondence", help="Matcher: dense, sift, xfeat, "
+                                                "dinov2, oracle (simulated worlds), with settings as "
+                                                "NAME:KEY=VALUE.")]
+DEFAULT_MATCHER = default_matcher()  # dense where torch is installed, else sift
 
 
 def _bar(status: bool = False) -> Progress:
@@ -201,7 +206,7 @@ def eval_cmd(
     trials: Annotated[int, typer.Option("--trials")] = 20,
     seed: Annotated[int, typer.Option("--seed")] = 0,
     policy: Annotated[str, typer.Option("--policy", help="tether, replay or pose-oracle")] = "tether",
-    correspondence: Annotated[str, typer.Option("--correspondence")] = "sift",
+    correspondence: CorrespondenceOpt = DEFAULT_MATCHER,
     num_demos: Annotated[int, typer.Option("--num-demos")] = 10,
     variant: VariantOpt = None,
     config: ConfigOpt = None,
@@ -248,7 +253,7 @@ def run_cmd(
     demos: Annotated[Path, typer.Option("--demos")],
     out: Annotated[Path, typer.Option("--out")],
     seed: Annotated[int, typer.Option("--seed")] = 0,
-    correspondence: Annotated[str, typer.Option("--correspondence")] = "sift",
+    correspondence: CorrespondenceOpt = DEFAULT_MATCHER,
     variant: VariantOpt = None,
     config: ConfigOpt = None,
     trial: Annotated[int, typer.Option("--trial", help="The trial of `tether eval --seed` to show.")] = 0,
@@ -303,7 +308,7 @@ def play_cmd(
                                            "or openai (VLMs), sim (privileged, sim only)")] = _PLAY.evaluator,
     detector: Annotated[str, typer.Option("--detector", help="Intervention detector: vision, none (a person "
                                           "watches), sim (privileged, sim only)")] = _PLAY.detector,
-    correspondence: Annotated[str, typer.Option("--correspondence")] = _PLAY.correspondence,
+    correspondence: CorrespondenceOpt = _PLAY.correspondence,
     demos: Annotated[Path | None, typer.Option("--demos", help="Demos of every task.")] = None,
     demos_per_task: Annotated[int, typer.Option("--demos-per-task")] = _PLAY.demos_per_task,
     top_k: Annotated[int, typer.Option("--top-k")] = _PLAY.top_k,
@@ -449,7 +454,7 @@ def quickstart(
     out: Annotated[Path, typer.Option("--out")] = Path("runs/default"),
     num: Annotated[int, typer.Option("--num", help="Demos per task.")] = 5,
     seed: Annotated[int, typer.Option("--seed")] = 0,
-    correspondence: Annotated[str, typer.Option("--correspondence")] = "sift",
+    correspondence: CorrespondenceOpt = DEFAULT_MATCHER,
     config: ConfigOpt = None,
     workers: WorkersOpt = 1,
     address: AddressOpt = None,

@@ -7,6 +7,7 @@ transformers), which are optional extras and slow to import.
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Callable
 from dataclasses import fields, replace
 from typing import Any
@@ -72,6 +73,19 @@ _PRIVILEGED: set[str] = set()  # factories that take the world's truth handle (`
 
 # the built-in backends; ``registered_matchers()`` also lists ones added at run time
 MATCHERS: tuple[str, ...] = tuple(_FACTORIES)
+
+
+def default_matcher() -> str:
+    """The matcher every config and command uses unless told otherwise.
+
+    ``dense`` (trained in the simulated world, its weights in the package) where torch is
+    installed: in distribution it matches sift on the play tasks and beats it on keypoint PCK,
+    transfers across objects, and decides in about half sift's time
+    (``benchmarks/results/correspondence/``). A base install without the ``models`` extra has
+    no torch, so it gets ``sift``, which needs OpenCV alone. Asks only whether torch can be
+    found, without importing it.
+    """
+    return "dense" if importlib.util.find_spec("torch") is not None else "sift"
 
 
 def register_matcher(name: str, factory: MatcherFactory, *, privileged: bool = False,

@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from tether.correspondence.registry import default_matcher
 from tether.errors import ConfigError
 
 CONFIG_NAME = "play_config.json"
@@ -53,7 +54,7 @@ class PlayConfig:
     fallback_planner: str | None = "vision"  # plans when the planner fails (None: skip the attempt)
     evaluator: str = "vision"  # the judge; see tether.play.registry.JUDGES
     detector: str = "vision"  # the intervention detector; see tether.play.registry.DETECTORS
-    correspondence: str = "sift"
+    correspondence: str = field(default_factory=default_matcher)  # dense with torch, else sift
     demos: Path | None = None  # a dataset with demos of every task (required for a world without an expert)
     demos_per_task: int = 10
     top_k: int = 3

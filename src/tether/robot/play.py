@@ -90,7 +90,8 @@ def check_play_config(config: PlayConfig, cell: CellConfig) -> None:
     if bad:
         raise TetherError(f"a real cell has no privileged truth, so these cannot run on it: "
                           f"{', '.join(bad)}. Use vision (the default), gemini or openai as planner and "
-                          "judge, vision or none as detector, and sift, xfeat or dinov2 correspondences")
+                          "judge, vision or none as detector, and dense, sift, xfeat or dinov2 "
+                          "correspondences")
     vision = [name for name in VISION_FIELDS if getattr(config, name) == "vision"]
     if vision and cell.layout is None:
         raise ConfigError(f"{cell.source}: no [layout] section, which the vision {', '.join(vision)} need "

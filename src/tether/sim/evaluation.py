@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from tether.correspondence.feature_cache import FeatureCache
-from tether.correspondence.registry import make_matcher
+from tether.correspondence.registry import default_matcher, make_matcher
 from tether.data import EpisodeDataset
 from tether.episode import Episode
 from tether.errors import TetherError
@@ -41,8 +41,8 @@ from tether.world import Recording
 if TYPE_CHECKING:
     from tether.sim.workers import SimWorkers
 
-# the best non-oracle backend in benchmarks/policy_table.py (see the README)
-DEFAULT_CORRESPONDENCE = "sift"
+# dense where torch is installed, else sift (tether.correspondence.registry.default_matcher)
+DEFAULT_CORRESPONDENCE = default_matcher()
 TRIAL_SALT = 7919
 NOISE_SALT = 1  # a trial's camera noise: its own stream beside the scene's
 
