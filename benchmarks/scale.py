@@ -16,8 +16,9 @@
   ``tether play``), in a fresh folder, timed as subprocesses.
 
 CPU time is measured per process (getrusage, ffmpeg children included) and, for the workers,
-asked of each worker; a 16-core projection is derived from CPU seconds per attempt. The load
-average before and after each part is recorded: numbers taken on a busy machine say so.
+asked of each worker; a 16-core projection is derived from CPU seconds per attempt. The CPU time
+that processes outside this run's session take during each part is recorded (and the load average
+before and after, for reference): a part where they took over 5 % of the cores says it was busy.
 Each part's result is written as soon as it is done and skipped on a rerun (``--force`` redoes).
 """
 
@@ -33,7 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from tether.cluster import cpu_seconds
+from tether.cluster import ForeignLoad, cpu_seconds
 from tether.play.config import PlayConfig
 from tether.sim.demos import ensure_demos, ensure_demos_of
 from tether.sim.evaluation import EvalResult, evaluate_cells, evaluate_policy, make_cell
@@ -46,12 +47,18 @@ def machine() -> dict[str, Any]:
     return {"cpus": os.cpu_count(), "load_1_5_15": list(os.getloadavg())}
 
 
-def busy_note(before: dict[str, Any], after: dict[str, Any]) -> str | None:
-    cpus = before["cpus"] or 1
-    worst = max(before["load_1_5_15"][0], after["load_1_5_15"][0])
-    if worst > 0.5 * cpus + 1:
-        return (f"machine busy: 1-min load average up to {worst:.1f} on {cpus} cores; "
-                "timings are not an idle-machine measurement")
+def busy_note(foreign_cpu_s: float | None, wall_s: float, cpus: int) -> str | None:
+    """A warning when processes outside this run's session took more than 5 % of the cores.
+
+    Not the load average: it counts the run's own threads (three or more on two cores while two
+    worlds play) and lags by a minute, so right after a part it reads "busy" on an idle machine.
+    """
+    if foreign_cpu_s is None:
+        return "other processes' CPU time unknown (no /proc); timings may include other work"
+    share = foreign_cpu_s / max(wall_s * cpus, 1e-9)
+    if share > 0.05:
+        return (f"machine busy: other processes took {foreign_cpu_s:.0f} CPU-s ({100 * share:.0f} % of "
+                f"{cpus} cores) during this part; timings are not an idle-machine measurement")
     return None
 
 
@@ -227,7 +234,7 @@ def main() -> None:
                 print(f"{part} with {n} workers: done before with these settings, skipped", flush=True)
                 continue
             print(f"{part} with {n} workers ...", flush=True)
-            before = machine()
+            before, others, t_part = machine(), ForeignLoad(), time.perf_counter()
             if part == "play":
                 r = part_play(args.out, demos, n, args.attempts, num, STACKS[args.stack])
             elif part == "table":
@@ -236,9 +243,9 @@ def main() -> None:
                 r = part_make_run(args.out, n, num, make_attempts)
             else:
                 raise SystemExit(f"unknown part {part!r}; parts are play, table, make-run")
-            after = machine()
-            r.update(machine_before=before, machine_after=after, busy=busy_note(before, after),
-                     settings=res["settings"])
+            after, wall, foreign = machine(), time.perf_counter() - t_part, others.cpu_s()
+            r.update(machine_before=before, machine_after=after, other_processes_cpu_s=foreign,
+                     busy=busy_note(foreign, wall, before["cpus"] or 1), settings=res["settings"])
             res.setdefault(part, {})[key] = r
             res["projection_16_cores"] = projection(res.get("play", {}))
             path.write_text(json.dumps(res, indent=2, default=float))

@@ -2,6 +2,8 @@
 worker's own error reaches the caller as itself."""
 
 import os
+import subprocess
+import sys
 import time
 
 import pytest
@@ -109,3 +111,37 @@ def test_without_ray_the_error_says_how_to_install_it(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", no_ray)
     with pytest.raises(WorkersError, match=r"pip install 'tether\[ray\]'"):
         require_ray()
+
+
+def _burner(seconds: float, *, new_session: bool) -> "subprocess.Popen[str]":
+    """A child that burns ``seconds`` of CPU, says so, then waits to be killed."""
+    code = ("import sys, time\n"
+            f"t = time.process_time() + {seconds}\n"
+            "while time.process_time() < t: pass\n"
+            "print('done', flush=True)\n"
+            "time.sleep(60)\n")
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                            start_new_session=new_session)
+
+
+@pytest.mark.parametrize("new_session", [True, False])
+def test_foreign_load_sees_only_other_sessions(new_session: bool) -> None:
+    from tether.cluster import ForeignLoad, _cpu_outside_session
+
+    others = ForeignLoad()
+    child = _burner(0.5, new_session=new_session)
+    try:
+        assert child.stdout is not None and child.stdout.readline().strip() == "done"
+        seen = _cpu_outside_session(os.getsid(0))
+        spent = others.cpu_s()
+    finally:
+        child.kill()
+        child.wait()
+    assert seen is not None and spent is not None
+    mine = [cpu for (pid, _start), cpu in seen.items() if pid == child.pid]
+    if new_session:  # someone else's process: its half second counts
+        assert len(mine) == 1 and mine[0] >= 0.4
+        assert spent >= 0.4
+    else:  # the run's own child is not someone else's load
+        assert mine == []
+    assert os.getpid() not in {pid for pid, _start in seen}

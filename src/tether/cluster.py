@@ -13,6 +13,7 @@ import os
 from collections import deque
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from tether.errors import TetherError
@@ -71,6 +72,51 @@ def cpu_seconds() -> float:
 
     me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _cpu_outside_session(sid: int) -> dict[tuple[int, int], float] | None:
+    """CPU seconds so far of every live process outside session ``sid``, keyed by (pid, start
+    time) so that a reused pid is a new process; kernel threads are left out. None without /proc."""
+    proc = Path("/proc")
+    if not (proc / "self" / "stat").exists():
+        return None
+    tick = os.sysconf("SC_CLK_TCK")
+    out: dict[tuple[int, int], float] = {}
+    for entry in proc.iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:  # the process ended while we looked
+            continue
+        f = stat[stat.rindex(")") + 2:].split()  # fields from the state on (the name may hold spaces)
+        pid, ppid, session = int(entry.name), int(f[1]), int(f[3])
+        if session == sid or pid == 2 or ppid == 2:
+            continue
+        out[(pid, int(f[19]))] = (int(f[11]) + int(f[12])) / tick
+    return out
+
+
+class ForeignLoad:
+    """CPU time that processes outside this one's session spend from now on: someone else's work on
+    the machine, which makes a timing not an idle-machine measurement.
+
+    Everything a run starts (Ray's raylet and workers, ffmpeg, subprocesses) stays in the session
+    of the process that made this, so the load average, which counts the run's own threads, is not
+    needed to tell the two apart. Processes that both start and end between the two readings are
+    missed; a run started from an interactive shell shares that shell's session.
+    """
+
+    def __init__(self) -> None:
+        self._sid = os.getsid(0)
+        self._start = _cpu_outside_session(self._sid)
+
+    def cpu_s(self) -> float | None:
+        """CPU seconds spent outside the session since construction (None where /proc is missing)."""
+        now = _cpu_outside_session(self._sid)
+        if now is None or self._start is None:
+            return None
+        return sum(max(0.0, cpu - self._start.get(key, 0.0)) for key, cpu in now.items())
 
 
 def unwrap(exc: BaseException) -> BaseException:
