@@ -251,11 +251,12 @@ def main() -> None:
             path.write_text(json.dumps(res, indent=2, default=float))
             if r["busy"]:
                 print(f"  warning: {r['busy']}", flush=True)
-    print("\n| measurement | " + " | ".join(f"{n} worker{'s' * (n > 1)}" for n in counts) + " | speed-up |")
-    print("|---" * (len(counts) + 2) + "|")
+    shown = sorted(set(counts))  # fewest workers first whatever order they ran in: speed-up = most / fewest
+    print("\n| measurement | " + " | ".join(f"{n} worker{'s' * (n > 1)}" for n in shown) + " | speed-up |")
+    print("|---" * (len(shown) + 2) + "|")
 
     def row(label: str, part: str, field: str, higher: bool) -> None:
-        vals = [res.get(part, {}).get(str(n), {}).get(field) for n in counts]
+        vals = [res.get(part, {}).get(str(n), {}).get(field) for n in shown]
         if any(v is None for v in vals):
             return
         speed = vals[-1] / vals[0] if higher else vals[0] / vals[-1]
