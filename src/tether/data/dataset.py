@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tether.data import reader, writer
+from tether.data.encoded import EncodedEpisode
 from tether.data.files import write_json_atomic
 from tether.data.schema import DEFAULT_CHUNKS_SIZE, INFO_PATH, new_info
 from tether.episode import Episode
@@ -147,8 +148,9 @@ class EpisodeDataset:
 
     # ------------------------------------------------------------------ writing
 
-    def append(self, episode: Episode) -> int:
-        """Store ``episode`` and return its index; commits atomically (see :mod:`tether.data.writer`)."""
+    def append(self, episode: Episode | EncodedEpisode) -> int:
+        """Store ``episode`` (raw frames, or videos encoded elsewhere: :mod:`tether.data.encoded`)
+        and return its index; commits atomically (see :mod:`tether.data.writer`)."""
         self._snap = writer.append(self._snap, episode)
         return len(self._snap.episodes) - 1
 

@@ -27,6 +27,7 @@ import pyarrow as pa
 from numpy.typing import NDArray
 
 from tether.data.codec import encode_videos
+from tether.data.encoded import EncodedEpisode
 from tether.data.files import TMP_MARK, replace, tmp_path, write_json_atomic, write_parquet_atomic
 from tether.data.reader import (
     CALIBRATION_COLUMN,
@@ -69,10 +70,12 @@ _CHUNK_RE = re.compile(r"chunk-\d+")
 _append_hook: Callable[[str, int], None] | None = None
 
 
-def append(snap: Snapshot, episode: Episode) -> Snapshot:
+def append(snap: Snapshot, episode: Episode | EncodedEpisode) -> Snapshot:
     """Store ``episode`` after the episodes committed on disk; return the state it committed.
 
-    The new episode is the last of the returned snapshot's episodes.
+    The new episode is the last of the returned snapshot's episodes. An
+    :class:`~tether.data.encoded.EncodedEpisode` brings its videos encoded: they are written as
+    they are.
     """
     episode.validate()
     _check_episode(snap, episode)
@@ -106,7 +109,8 @@ def write_lock(root: Path) -> Iterator[None]:
         os.close(fd)  # closing releases the flock
 
 
-def _append_locked(snap: Snapshot, ep: Episode, metadata_json: str, calibration_json: str) -> Snapshot:
+def _append_locked(snap: Snapshot, ep: Episode | EncodedEpisode, metadata_json: str,
+                   calibration_json: str) -> Snapshot:
     root, info0 = snap.root, snap.info
     idx = len(snap.episodes)
     n = len(ep)
@@ -131,9 +135,10 @@ def _append_locked(snap: Snapshot, ep: Episode, metadata_json: str, calibration_
     ep_stats: Stats = {}
     referenced = _referenced(snap)
 
-    # 1. videos, all cameras encoded at once
+    # 1. videos, all cameras encoded at once (or written as they came, encoded)
     jobs: dict[Path, NDArray[np.uint8]] = {}
     finals: dict[Path, Path] = {}
+    cams: dict[Path, str] = {}
     for cam in snap.cameras:
         key = video_key(cam)
         chunk, file = _next_location(snap, f"videos/{key}/")
@@ -141,18 +146,26 @@ def _append_locked(snap: Snapshot, ep: Episode, metadata_json: str, calibration_
         _check_unreferenced(path, referenced)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = tmp_path(path)
-        jobs[tmp], finals[tmp] = ep.frames[cam], path
+        cams[tmp], finals[tmp] = cam, path
         row[f"videos/{key}/chunk_index"] = chunk
         row[f"videos/{key}/file_index"] = file
         row[f"videos/{key}/from_timestamp"] = 0.0
         row[f"videos/{key}/to_timestamp"] = n / fps
-        ep_stats[key] = image_stats(ep.frames[cam])
+        if isinstance(ep, EncodedEpisode):
+            ep_stats[key] = ep.videos[cam].stats
+        else:
+            jobs[tmp] = ep.frames[cam]
+            ep_stats[key] = image_stats(ep.frames[cam])
     try:
-        encode_videos(jobs, fps)
+        if isinstance(ep, EncodedEpisode):
+            for tmp, cam in cams.items():
+                tmp.write_bytes(ep.videos[cam].mp4)
+        else:
+            encode_videos(jobs, fps)
         for tmp, path in finals.items():
             replace(tmp, path)
     finally:
-        for tmp in jobs:
+        for tmp in cams:
             tmp.unlink(missing_ok=True)
     _call_hook("videos", idx)
 
@@ -256,18 +269,19 @@ def remove_orphans(snap: Snapshot) -> list[Path]:
     return removed
 
 
-def _check_episode(snap: Snapshot, ep: Episode) -> None:
+def _check_episode(snap: Snapshot, ep: Episode | EncodedEpisode) -> None:
     if ep.fps != snap.fps:
         raise DatasetError(f"episode fps {ep.fps} differs from dataset fps {snap.fps}")
-    if set(ep.frames) != set(snap.cameras):
+    sizes = (ep.frame_sizes() if isinstance(ep, EncodedEpisode)
+             else {cam: tuple(fr.shape[1:3]) for cam, fr in ep.frames.items()})
+    if set(sizes) != set(snap.cameras):
         raise DatasetError(
-            f"episode cameras {sorted(ep.frames)} differ from dataset cameras {sorted(snap.cameras)}"
+            f"episode cameras {sorted(sizes)} differ from dataset cameras {sorted(snap.cameras)}"
         )
     for cam, (h, w) in snap.cameras.items():
-        if ep.frames[cam].shape[1:3] != (h, w):
+        if sizes[cam] != (h, w):
             raise DatasetError(
-                f"camera {cam!r}: frames are {ep.frames[cam].shape[1:3]}, dataset expects "
-                f"{(h, w)} (height, width)"
+                f"camera {cam!r}: frames are {sizes[cam]}, dataset expects {(h, w)} (height, width)"
             )
 
 

@@ -41,6 +41,7 @@ from tether.correspondence.base import Matcher
 from tether.correspondence.feature_cache import FeatureCache
 from tether.correspondence.registry import make_matcher
 from tether.data import EpisodeDataset
+from tether.data.encoded import EncodedEpisode
 from tether.episode import Episode
 from tether.errors import TetherError
 from tether.interfaces import EvaluatorError, Judge, JudgeContext, Planner, PlannerError, PlanReply, Verdict
@@ -108,7 +109,7 @@ class FinishedAttempt:
     """An attempt with its verdict, ready to commit: what a world hands the driver."""
 
     rec: AttemptRecord
-    episode: Episode | None
+    episode: Episode | EncodedEpisode | None  # encoded where a worker ran it (tether.data.encoded)
     files: dict[str, bytes] = field(default_factory=dict)  # run-relative path -> bytes (saved views)
 
 

@@ -19,14 +19,17 @@ background judge already runs one attempt ahead of its update.
 from __future__ import annotations
 
 import contextlib
+import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from tether.cluster import ActorPool, WorkerLostError, cpu_seconds, one_core, require_ray
+from tether.data.encoded import encode_episode
+from tether.episode import Episode
 from tether.errors import ConfigError
 from tether.perception.cell import CellSetup
 from tether.play.bandit import UCBBandit
@@ -91,7 +94,9 @@ class PlayWorker:
 
     def run(self, index: int, target: str, rng: np.random.Generator, bandit: UCBBandit,
             additions: list[tuple[str, str, int, DemoSummary]]) -> tuple[FinishedAttempt, list[str]]:
-        """One attempt, judged: the driver's bandit as of hand-out, the library's new demos."""
+        """One attempt, judged: the driver's bandit as of hand-out, the library's new demos. Its
+        episode goes back encoded, so the driver, which commits every world's attempts, only
+        writes files (its time is ``timings["encode"]``)."""
         if self.runner is None:
             raise RuntimeError("PlayWorker.start was not called")
         for task, arm, pid, summary in additions:
@@ -99,6 +104,11 @@ class PlayWorker:
         self.messages.clear()
         finished = self.runner.finish(self.runner.attempt(index, target, rng, bandit, self.history))
         self.history.append(finished.rec)
+        if isinstance(finished.episode, Episode):
+            t = time.perf_counter()
+            encoded = encode_episode(finished.episode)
+            rec = replace(finished.rec, timings={**finished.rec.timings, "encode": time.perf_counter() - t})
+            finished = replace(finished, rec=rec, episode=encoded)
         return finished, list(self.messages)
 
     def usage(self) -> float:

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from tether.data import EpisodeDataset
+from tether.data.encoded import EncodedEpisode
 from tether.episode import Episode
 from tether.errors import DatasetError, SimError
 from tether.sim.challenge.config import scene_for
@@ -238,7 +239,8 @@ def record_demo_jobs(jobs: list[DemoJob], out: str | Path, workers: SimWorkers,
     ds = open_or_create(out, scene_for(jobs[0].task, jobs[0].config).with_variant(jobs[0].variant))
     results = [RecordResult(j.task, 0, 0, []) for j in jobs]
     sent = [0] * len(jobs)  # attempts dispatched per job
-    back: list[dict[int, tuple[bool, Episode | None]]] = [{} for _ in jobs]  # returned, not committed
+    # returned, not committed
+    back: list[dict[int, tuple[bool, Episode | EncodedEpisode | None]]] = [{} for _ in jobs]
     wins = [0] * len(jobs)  # successes among all returned attempts (committed or not)
     returned = [0] * len(jobs)
     current = 0  # the job being committed; those before it are done

@@ -20,6 +20,7 @@ import numpy as np
 from tether.correspondence.feature_cache import FeatureCache
 from tether.correspondence.registry import default_matcher, make_matcher
 from tether.data import EpisodeDataset
+from tether.data.encoded import EncodedEpisode
 from tether.episode import Episode
 from tether.errors import TetherError
 from tether.policies import (
@@ -319,12 +320,12 @@ def evaluate_cells(
 
 
 def _run_trials(
-    run: Callable[[], Iterable[tuple[int, tuple[TrialResult, Episode | None]]]],
+    run: Callable[[], Iterable[tuple[int, tuple[TrialResult, Episode | EncodedEpisode | None]]]],
     ds_out: EpisodeDataset | None,
     progress: Callable[[TrialResult], None] | None,
 ) -> list[TrialResult]:
     """Collect trials as they finish; store their episodes in trial order (one writer)."""
-    done: dict[int, tuple[TrialResult, Episode | None]] = {}
+    done: dict[int, tuple[TrialResult, Episode | EncodedEpisode | None]] = {}
     stored = 0
     for trial, (r, ep) in run():
         done[trial] = (r, ep)

@@ -4,7 +4,8 @@
 ``benchmarks/policy_table.py``) starts N :class:`SimWorker` actors, each a process with its own
 worlds and policies. Trials and demo attempts depend on their seeds only, so the work can go to
 any worker in any order; the driver puts the results back in order and is the only writer of
-every dataset.
+every dataset. Episodes come back with their videos encoded (:mod:`tether.data.encoded`), so
+the driver only writes files.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from tether.cluster import ActorPool, cpu_seconds, one_core
-from tether.episode import Episode
+from tether.data.encoded import EncodedEpisode, encode_episode
 from tether.sim.challenge.config import scene_for
 from tether.sim.config import SceneConfig
 from tether.sim.demos import DemoJob, demo_attempt
@@ -34,15 +35,18 @@ class SimWorker:
         self._cell: tuple[EvalCell, TrialRunner] | None = None
         self._demo: tuple[tuple[SceneConfig, str | None], SimWorld] | None = None
 
-    def trial(self, cell: EvalCell, seed: int, trial: int) -> tuple[int, tuple[TrialResult, Episode | None]]:
+    def trial(self, cell: EvalCell, seed: int, trial: int
+              ) -> tuple[int, tuple[TrialResult, EncodedEpisode | None]]:
         if self._cell is None or self._cell[0] != cell:
             if self._cell is not None:
                 self._cell[1].close()
             self._cell = None
             self._cell = (cell, TrialRunner(cell))
-        return trial, self._cell[1].run(seed, trial)
+        result, ep = self._cell[1].run(seed, trial)
+        return trial, (result, None if ep is None else encode_episode(ep))
 
-    def demo(self, job: DemoJob, attempt: int) -> tuple[bool, Episode | None]:
+    def demo(self, job: DemoJob, attempt: int) -> tuple[bool, EncodedEpisode | None]:
+        """One attempt of ``job``; its episode only where the driver may keep it."""
         cfg = scene_for(job.task, job.config)  # a challenge task brings its own scene
         key = (cfg, job.variant)
         if self._demo is None or self._demo[0] != key:
@@ -50,7 +54,9 @@ class SimWorker:
                 self._demo[1].close()
             self._demo = None
             self._demo = (key, SimWorld(cfg, variant=job.variant))
-        return demo_attempt(self._demo[1], job.task, job.seed, attempt)
+        ok, ep = demo_attempt(self._demo[1], job.task, job.seed, attempt)
+        keep = ep is not None and (ok or job.keep_failures)
+        return ok, encode_episode(ep) if keep else None
 
     def usage(self) -> float:
         """CPU seconds this worker has used (benchmarks/scale.py)."""
@@ -78,13 +84,13 @@ class SimWorkers:
         return len(self.pool)
 
     def trials(self, cell: EvalCell, seed: int, trials: int
-               ) -> Iterator[tuple[int, tuple[TrialResult, Episode | None]]]:
+               ) -> Iterator[tuple[int, tuple[TrialResult, EncodedEpisode | None]]]:
         """(trial, (result, episode)) for trials 0..trials-1, as they finish."""
         for _, result in self.pool.imap("trial", [(cell, seed, t) for t in range(trials)]):
             yield result
 
     def cell_trials(self, jobs: Sequence[tuple[EvalCell, int, int]]
-                    ) -> Iterator[tuple[int, int, tuple[TrialResult, Episode | None], float]]:
+                    ) -> Iterator[tuple[int, int, tuple[TrialResult, EncodedEpisode | None], float]]:
         """(job, trial, (result, episode), seconds since the job's first trial started) for every
         trial of every job ``(cell, seed, trials)``, as they finish.
 
