@@ -20,8 +20,8 @@ from tether.errors import TetherError
 
 # what a worker process needs from the driver's environment (headless rendering)
 _ENV_VARS = ("MUJOCO_GL", "PYOPENGL_PLATFORM", "EGL_DEVICE_ID")
-# a local object store sized for the episodes in flight: a rollout travels as raw frames (about
-# 200 MB for 99 frames of the default three cameras) until the driver encodes it
+# a local object store sized for the episodes in flight: they travel encoded (tether.data.encoded,
+# about 10 MB a play attempt; its raw frames would be about 200 MB), with room for pictured rollouts
 OBJECT_STORE_BYTES_PER_WORKER = 512 * 1024**2
 
 
