@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from conftest import PLAY_LIBRARY
-from ray_helpers import start_local_ray
+from ray_helpers import same_datasets, start_local_ray
 from tether.data import EpisodeDataset
 from tether.errors import ConfigError
 from tether.play.config import PlayConfig, check_or_save
@@ -136,6 +136,9 @@ def test_one_worker_plays_what_the_sequential_loop_plays(setup, ray_local, tmp_p
     a, b = read_log(tmp_path / "seq" / LOG_NAME), read_log(tmp_path / "par" / LOG_NAME)
     assert [_untimed(r) for r in a] == [_untimed(r) for r in b]
     assert len(a) == 3
+    # the worker's episodes, encoded where they ran, are stored as the sequential loop stores its own
+    # (the "play" metadata is the record, clock readings included)
+    assert same_datasets(tmp_path / "seq" / "play", tmp_path / "par" / "play", ignore_metadata=("play",)) >= 1
 
 
 class StubWorld:
