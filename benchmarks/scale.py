@@ -17,8 +17,9 @@
 
 CPU time is measured per process (getrusage, ffmpeg children included) and, for the workers,
 asked of each worker; a 16-core projection is derived from CPU seconds per attempt. The CPU time
-that processes outside this run's session take during each part is recorded (and the load average
-before and after, for reference): a part where they took over 5 % of the cores says it was busy.
+that processes outside this run's session take during each part is recorded, and so is the steal
+time of a virtual machine (CPU time its host gave to other guests; the load average before and
+after, for reference): a part where either took over 5 % of the cores says it was busy.
 Each part's result is written as soon as it is done and skipped on a rerun (``--force`` redoes).
 """
 
@@ -47,18 +48,27 @@ def machine() -> dict[str, Any]:
     return {"cpus": os.cpu_count(), "load_1_5_15": list(os.getloadavg())}
 
 
-def busy_note(foreign_cpu_s: float | None, wall_s: float, cpus: int) -> str | None:
-    """A warning when processes outside this run's session took more than 5 % of the cores.
+def busy_note(foreign_cpu_s: float | None, wall_s: float, cpus: int,
+              steal_s: float | None = None) -> str | None:
+    """A warning when processes outside this run's session, or the virtual machine's host (steal
+    time: other guests on the same cores), took more than 5 % of the cores.
 
     Not the load average: it counts the run's own threads (three or more on two cores while two
     worlds play) and lags by a minute, so right after a part it reads "busy" on an idle machine.
     """
     if foreign_cpu_s is None:
         return "other processes' CPU time unknown (no /proc); timings may include other work"
-    share = foreign_cpu_s / max(wall_s * cpus, 1e-9)
-    if share > 0.05:
-        return (f"machine busy: other processes took {foreign_cpu_s:.0f} CPU-s ({100 * share:.0f} % of "
-                f"{cpus} cores) during this part; timings are not an idle-machine measurement")
+    cores_s = max(wall_s * cpus, 1e-9)
+    notes = []
+    if foreign_cpu_s / cores_s > 0.05:
+        notes.append(f"other processes took {foreign_cpu_s:.0f} CPU-s ({100 * foreign_cpu_s / cores_s:.0f} % "
+                     f"of {cpus} cores)")
+    if steal_s is not None and steal_s / cores_s > 0.05:
+        notes.append(f"the host gave {steal_s:.0f} CPU-s ({100 * steal_s / cores_s:.0f} % of {cpus} cores) "
+                     "to other virtual machines (steal time)")
+    if notes:
+        return (f"machine busy: {'; '.join(notes)} during this part; timings are not an idle-machine "
+                "measurement")
     return None
 
 
@@ -243,9 +253,11 @@ def main() -> None:
                 r = part_make_run(args.out, n, num, make_attempts)
             else:
                 raise SystemExit(f"unknown part {part!r}; parts are play, table, make-run")
-            after, wall, foreign = machine(), time.perf_counter() - t_part, others.cpu_s()
+            after, wall = machine(), time.perf_counter() - t_part
+            foreign, steal = others.cpu_s(), others.steal_s()
             r.update(machine_before=before, machine_after=after, other_processes_cpu_s=foreign,
-                     busy=busy_note(foreign, wall, before["cpus"] or 1), settings=res["settings"])
+                     steal_cpu_s=steal, part_wall_s=wall,
+                     busy=busy_note(foreign, wall, before["cpus"] or 1, steal), settings=res["settings"])
             res.setdefault(part, {})[key] = r
             res["projection_16_cores"] = projection(res.get("play", {}))
             path.write_text(json.dumps(res, indent=2, default=float))

@@ -145,3 +145,13 @@ def test_foreign_load_sees_only_other_sessions(new_session: bool) -> None:
     else:  # the run's own child is not someone else's load
         assert mine == []
     assert os.getpid() not in {pid for pid, _start in seen}
+
+
+def test_steal_time_is_read_from_the_cpu_line() -> None:
+    from tether.cluster import steal_seconds
+
+    tick = os.sysconf("SC_CLK_TCK")
+    stat = "cpu  10 0 5 100 1 0 2 250 0 0\ncpu0 5 0 2 50 0 0 1 125 0 0\n"
+    assert steal_seconds(stat) == pytest.approx(250 / tick)
+    assert steal_seconds("cpu  10 0 5 100\n") is None  # a kernel without the column
+    assert steal_seconds("intr 1 2 3\n") is None

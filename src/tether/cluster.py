@@ -97,9 +97,25 @@ def _cpu_outside_session(sid: int) -> dict[tuple[int, int], float] | None:
     return out
 
 
+def steal_seconds(stat: str | None = None) -> float | None:
+    """CPU seconds the hypervisor has given to other guests since boot, summed over the cores (the
+    ``steal`` column of /proc/stat's ``cpu`` line); None where the kernel does not report it."""
+    if stat is None:
+        try:
+            stat = Path("/proc/stat").read_text()
+        except OSError:
+            return None
+    line = next((ln for ln in stat.splitlines() if ln.startswith("cpu ")), None)
+    fields = line.split()[1:] if line else []
+    if len(fields) < 8:
+        return None
+    return int(fields[7]) / os.sysconf("SC_CLK_TCK")
+
+
 class ForeignLoad:
     """CPU time that processes outside this one's session spend from now on: someone else's work on
-    the machine, which makes a timing not an idle-machine measurement.
+    the machine, which makes a timing not an idle-machine measurement. On a virtual machine the
+    host's other guests take CPU time too (steal time): :meth:`steal_s`.
 
     Everything a run starts (Ray's raylet and workers, ffmpeg, subprocesses) stays in the session
     of the process that made this, so the load average, which counts the run's own threads, is not
@@ -110,6 +126,7 @@ class ForeignLoad:
     def __init__(self) -> None:
         self._sid = os.getsid(0)
         self._start = _cpu_outside_session(self._sid)
+        self._steal = steal_seconds()
 
     def cpu_s(self) -> float | None:
         """CPU seconds spent outside the session since construction (None where /proc is missing)."""
@@ -117,6 +134,11 @@ class ForeignLoad:
         if now is None or self._start is None:
             return None
         return sum(max(0.0, cpu - self._start.get(key, 0.0)) for key, cpu in now.items())
+
+    def steal_s(self) -> float | None:
+        """CPU seconds the hypervisor gave to other guests since construction, over all cores."""
+        now = steal_seconds()
+        return None if now is None or self._steal is None else max(0.0, now - self._steal)
 
 
 def unwrap(exc: BaseException) -> BaseException:
