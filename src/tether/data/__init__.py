@@ -39,8 +39,9 @@ values round-trip to float32 precision (relative error about 6e-8). Frames are s
 H.264 (:mod:`tether.data.codec`).
 
 Modules: ``schema`` (layout, info.json, tasks table, checks of what is on disk), ``files``
-(atomic writes), ``codec`` (video), ``stats`` (meta/stats.json), ``reader`` (committed state,
-episodes, frames), ``writer`` (the locked append and orphan clean-up), ``dataset`` (the handle).
+(atomic writes), ``codec`` (video), ``encoded`` (an episode whose videos were encoded where it
+was recorded, a Ray worker), ``stats`` (meta/stats.json), ``reader`` (committed state, episodes,
+frames), ``writer`` (the locked append and orphan clean-up), ``dataset`` (the handle).
 """
 
 from tether.data.dataset import EpisodeDataset
