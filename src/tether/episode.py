@@ -60,6 +60,10 @@ class Episode:
     def cameras(self) -> list[str]:
         return list(self.frames)
 
+    def frame_sizes(self) -> dict[str, tuple[int, int]]:
+        """camera -> (height, width)."""
+        return {cam: (int(fr.shape[1]), int(fr.shape[2])) for cam, fr in self.frames.items()}
+
     def validate(self) -> None:
         """Raise :class:`EpisodeError` naming the first inconsistency found."""
         if not self.task:

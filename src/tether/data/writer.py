@@ -136,36 +136,30 @@ def _append_locked(snap: Snapshot, ep: Episode | EncodedEpisode, metadata_json: 
     referenced = _referenced(snap)
 
     # 1. videos, all cameras encoded at once (or written as they came, encoded)
-    jobs: dict[Path, NDArray[np.uint8]] = {}
-    finals: dict[Path, Path] = {}
-    cams: dict[Path, str] = {}
+    videos: dict[Path, tuple[str, Path]] = {}  # temporary name -> (camera, final path)
     for cam in snap.cameras:
         key = video_key(cam)
         chunk, file = _next_location(snap, f"videos/{key}/")
         path = root / info0["video_path"].format(video_key=key, chunk_index=chunk, file_index=file)
         _check_unreferenced(path, referenced)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = tmp_path(path)
-        cams[tmp], finals[tmp] = cam, path
+        videos[tmp_path(path)] = (cam, path)
         row[f"videos/{key}/chunk_index"] = chunk
         row[f"videos/{key}/file_index"] = file
         row[f"videos/{key}/from_timestamp"] = 0.0
         row[f"videos/{key}/to_timestamp"] = n / fps
-        if isinstance(ep, EncodedEpisode):
-            ep_stats[key] = ep.videos[cam].stats
-        else:
-            jobs[tmp] = ep.frames[cam]
-            ep_stats[key] = image_stats(ep.frames[cam])
+        ep_stats[key] = (ep.videos[cam].stats if isinstance(ep, EncodedEpisode)
+                         else image_stats(ep.frames[cam]))
     try:
         if isinstance(ep, EncodedEpisode):
-            for tmp, cam in cams.items():
+            for tmp, (cam, _) in videos.items():
                 tmp.write_bytes(ep.videos[cam].mp4)
         else:
-            encode_videos(jobs, fps)
-        for tmp, path in finals.items():
+            encode_videos({tmp: ep.frames[cam] for tmp, (cam, _) in videos.items()}, fps)
+        for tmp, (_, path) in videos.items():
             replace(tmp, path)
     finally:
-        for tmp in cams:
+        for tmp in videos:
             tmp.unlink(missing_ok=True)
     _call_hook("videos", idx)
 
@@ -272,8 +266,7 @@ def remove_orphans(snap: Snapshot) -> list[Path]:
 def _check_episode(snap: Snapshot, ep: Episode | EncodedEpisode) -> None:
     if ep.fps != snap.fps:
         raise DatasetError(f"episode fps {ep.fps} differs from dataset fps {snap.fps}")
-    sizes = (ep.frame_sizes() if isinstance(ep, EncodedEpisode)
-             else {cam: tuple(fr.shape[1:3]) for cam, fr in ep.frames.items()})
+    sizes = ep.frame_sizes()
     if set(sizes) != set(snap.cameras):
         raise DatasetError(
             f"episode cameras {sorted(sizes)} differ from dataset cameras {sorted(snap.cameras)}"
