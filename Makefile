@@ -26,7 +26,10 @@ run: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/lint-imports
-	$(BIN)/python -m pytest
+	@# a crash of pytest itself names the test it was in (tests/conftest.py writes .pytest-running)
+	@rm -f .pytest-running
+	TETHER_TEST_TRACE=.pytest-running $(BIN)/python -m pytest || { rc=$$?; \
+	  test -f .pytest-running && echo "pytest died (exit $$rc) inside $$(cat .pytest-running)" >&2; exit $$rc; }
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/sim_speed.py --out runs/bench

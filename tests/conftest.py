@@ -3,6 +3,7 @@ one) and small datasets."""
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -70,3 +71,15 @@ def play_demos(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     lib = root / "lib.toml"
     lib.write_text(PLAY_LIBRARY)
     return demos, lib
+
+
+def pytest_runtest_logstart(nodeid: str, location: object) -> None:
+    """Name the running test in $TETHER_TEST_TRACE until it ends, so that a crash of the whole
+    interpreter (a C library's abort) can say which test it was in (the Makefile prints it)."""
+    if path := os.environ.get("TETHER_TEST_TRACE"):
+        Path(path).write_text(nodeid + "\n")
+
+
+def pytest_runtest_logfinish(nodeid: str, location: object) -> None:
+    if (path := os.environ.get("TETHER_TEST_TRACE")) and Path(path).exists():
+        Path(path).unlink()

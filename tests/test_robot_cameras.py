@@ -104,6 +104,25 @@ def test_a_recording_plays_every_frame_in_order_even_to_a_late_reader(recordings
         cam.close()
 
 
+def test_a_closed_recording_keeps_its_playback_device_until_exit(recordings):
+    # Regression (a CI run aborted): pipeline.stop() dropped the pipeline's last reference to the
+    # playback device, whose destructor could free the file reader under a read still queued on the
+    # reader thread ("pure virtual method called", abort). The camera now hands the device to a list
+    # that lives until exit, so stop() never destroys it; a second close() adds nothing.
+    from tether.robot import cameras
+
+    before = len(cameras._CLOSED_PLAYBACK_DEVICES)
+    cam = _rs(recordings, "left")
+    cam.read()
+    cam.close()
+    cam.close()
+    kept = cameras._CLOSED_PLAYBACK_DEVICES[before:]
+    assert len(kept) == 1
+    import pyrealsense2 as rs
+
+    assert kept[0].get_info(rs.camera_info.serial_number) == "111111111111"  # still a live device
+
+
 def test_rig_synchronises_two_cameras_by_timestamp(recordings):
     from dataclasses import replace
 

@@ -24,6 +24,13 @@ from tether.errors import TetherError
 from tether.geometry import CameraCalibration
 from tether.robot.config import CameraConfig, CellConfig
 
+# Playback devices of closed recordings, kept until the process exits. librealsense destroys a
+# playback device inside pipeline.stop() when the pipeline held its last reference, and its
+# destructor can free the file reader while the reader thread is still running a queued read: a
+# pure virtual call, then abort() (it took down a CI run; under load it happens within a few hundred
+# open/close cycles). Holding a reference moves the destruction to exit, long after the thread idles.
+_CLOSED_PLAYBACK_DEVICES: list[Any] = []
+
 FloatArray = NDArray[np.float64]
 
 
@@ -73,6 +80,7 @@ class RealSenseCamera:
         self.name, self.width, self.height = cfg.name, cfg.width, cfg.height
         self._timeout = timeout_ms
         self._pipeline = rs.pipeline()
+        self._device: Any = None  # the playback device, kept past close() (_CLOSED_PLAYBACK_DEVICES)
         config = rs.config()
         self.playback = cfg.playback
         if cfg.playback is not None:
@@ -103,9 +111,10 @@ class RealSenseCamera:
                 f"{cfg.fps} fps: {exc}"
             ) from exc
         device = profile.get_device()
+        self._device = device
         self.serial = device.get_info(rs.camera_info.serial_number)
         if cfg.serial is not None and self.serial != cfg.serial:
-            self._pipeline.stop()
+            self.close()
             raise CameraError(
                 f"camera {cfg.name!r}: expected serial {cfg.serial}, the device is {self.serial}"
             )
@@ -152,6 +161,9 @@ class RealSenseCamera:
         }
 
     def close(self) -> None:
+        if self.playback is not None and self._device is not None:
+            _CLOSED_PLAYBACK_DEVICES.append(self._device)  # see _CLOSED_PLAYBACK_DEVICES
+        self._device = None
         with contextlib.suppress(RuntimeError):
             self._pipeline.stop()
 
