@@ -44,36 +44,41 @@ def steal_share(rows: list[tuple[int, float]], start: float, end: float) -> floa
     return (s1 - s0) / (CORES * (t1 - t0))
 
 
+def pass_row(name: str, folder: Path, order: str, ends: dict[str, int | None],
+             rows: list[tuple[int, float]]) -> dict | None:
+    """One pass's two play parts: rates, CPU per attempt and steal share (None without results)."""
+    path = folder / "scale.json"
+    if not path.exists():
+        return None
+    play = json.loads(path.read_text())["play"]
+    row = {"pass": name, "order": order}
+    for w in ("1", "2"):
+        r = play.get(w)
+        if r is None:
+            continue
+        if r.get("steal_cpu_s") is not None:
+            share = r["steal_cpu_s"] / (CORES * r["part_wall_s"])
+        elif ends.get(w) is not None:
+            share = steal_share(rows, ends[w] - r["end_to_end_s"], ends[w])
+        else:
+            share = None
+        row[f"w{w}"] = {"attempts_per_hour_end_to_end": r["attempts_per_hour_end_to_end"],
+                        "attempts_per_hour_from_ready": r["attempts_per_hour_from_ready"],
+                        "true_successes": r["true_successes"], "attempts": r["attempts"],
+                        "cpu_s_per_attempt": (r["driver_cpu_s_per_attempt"]
+                                              + r["worker_cpu_s_per_attempt"]),
+                        "driver_cpu_s_per_attempt": r["driver_cpu_s_per_attempt"],
+                        "steal_share": share}
+    if "w1" in row and "w2" in row:
+        row["speedup_end_to_end"] = (row["w2"]["attempts_per_hour_end_to_end"]
+                                     / row["w1"]["attempts_per_hour_end_to_end"])
+    return row
+
+
 def main() -> None:
     rows = steal_log()
-    out = []
-    for name, (folder, order, ends) in PASSES.items():
-        path = folder / "scale.json"
-        if not path.exists():
-            continue
-        play = json.loads(path.read_text())["play"]
-        row = {"pass": name, "order": order}
-        for w in ("1", "2"):
-            r = play.get(w)
-            if r is None:
-                continue
-            if r.get("steal_cpu_s") is not None:
-                share = r["steal_cpu_s"] / (CORES * r["part_wall_s"])
-            elif ends.get(w) is not None:
-                share = steal_share(rows, ends[w] - r["end_to_end_s"], ends[w])
-            else:
-                share = None
-            row[f"w{w}"] = {"attempts_per_hour_end_to_end": r["attempts_per_hour_end_to_end"],
-                            "attempts_per_hour_from_ready": r["attempts_per_hour_from_ready"],
-                            "true_successes": r["true_successes"], "attempts": r["attempts"],
-                            "cpu_s_per_attempt": (r["driver_cpu_s_per_attempt"]
-                                                  + r["worker_cpu_s_per_attempt"]),
-                            "driver_cpu_s_per_attempt": r["driver_cpu_s_per_attempt"],
-                            "steal_share": share}
-        if "w1" in row and "w2" in row:
-            row["speedup_end_to_end"] = (row["w2"]["attempts_per_hour_end_to_end"]
-                                         / row["w1"]["attempts_per_hour_end_to_end"])
-        out.append(row)
+    out = [r for name, (folder, order, ends) in PASSES.items()
+           if (r := pass_row(name, folder, order, ends, rows)) is not None]
 
     def pct(x: float | None) -> str:
         return "?" if x is None else f"{100 * x:.0f} %"
