@@ -48,6 +48,9 @@ def machine() -> dict[str, Any]:
     return {"cpus": os.cpu_count(), "load_1_5_15": list(os.getloadavg())}
 
 
+BUSY_SHARE = 0.05  # of the cores' time: more than this taken by others marks a part busy
+
+
 def busy_note(foreign_cpu_s: float | None, wall_s: float, cpus: int,
               steal_s: float | None = None) -> str | None:
     """A warning when processes outside this run's session, or the virtual machine's host (steal
@@ -60,10 +63,10 @@ def busy_note(foreign_cpu_s: float | None, wall_s: float, cpus: int,
         return "other processes' CPU time unknown (no /proc); timings may include other work"
     cores_s = max(wall_s * cpus, 1e-9)
     notes = []
-    if foreign_cpu_s / cores_s > 0.05:
+    if foreign_cpu_s / cores_s > BUSY_SHARE:
         notes.append(f"other processes took {foreign_cpu_s:.0f} CPU-s ({100 * foreign_cpu_s / cores_s:.0f} % "
                      f"of {cpus} cores)")
-    if steal_s is not None and steal_s / cores_s > 0.05:
+    if steal_s is not None and steal_s / cores_s > BUSY_SHARE:
         notes.append(f"the host gave {steal_s:.0f} CPU-s ({100 * steal_s / cores_s:.0f} % of {cpus} cores) "
                      "to other virtual machines (steal time)")
     if notes:

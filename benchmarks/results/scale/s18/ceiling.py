@@ -17,10 +17,12 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "s17"))
+sys.path.insert(0, str(HERE.parents[2]))  # benchmarks/
 from summarize import CORES, PASSES, pass_row, steal_log  # noqa: E402
 
+from scale import BUSY_SHARE  # noqa: E402
+
 OURS = {"F": (HERE / "passF", "1,2", {}), "G": (HERE / "passG", "2,1", {})}
-BUSY = 0.05  # a part with more steal than this is left out (scale.py's rule)
 
 
 def main() -> None:
@@ -36,7 +38,7 @@ def main() -> None:
         u2 = b["cpu_s_per_attempt"] * b["attempts_per_hour_from_ready"] / 3600
         ceiling = CORES / u1 * a["cpu_s_per_attempt"] / b["cpu_s_per_attempt"]
         steal = [a["steal_share"], b["steal_share"]]
-        clean = all(s is not None and s <= BUSY for s in steal)
+        clean = all(s is not None and s <= BUSY_SHARE for s in steal)
         out.append({"pass": r["pass"], "u1": u1, "u2": u2, "ceiling": ceiling,
                     "speedup_end_to_end": r["speedup_end_to_end"], "steal": steal, "clean": clean})
         st = " / ".join("?" if s is None else f"{100 * s:.0f} %" for s in steal)
