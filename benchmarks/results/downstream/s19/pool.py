@@ -1,0 +1,91 @@
+"""Pool the per-trial logs of the DP rows on the nineteenth session's spread play runs and compare them
+with the earlier rows: ``python benchmarks/results/downstream/s19/pool.py`` (reads committed files only).
+
+Rows: this folder's ``trials/`` (DP on ``../../play_s19/spread_s{1,2}``, dense matcher), the twelfth
+session's DP on the sift spread runs (``../spread/trials/``) and the scripted rows (``../longer/trials/``),
+every one at the same budget and procedure, eval seeds 0-4 x 20 trials unless it says otherwise. Each
+trial is joined with its distance to the nearest layout before a play success of that task (fruit and
+container xy as one 4-vector): the s19 rows and the scripted rows with the s19 runs' layouts
+(``../../play_s19/coverage/``), the s12 rows with theirs. Writes ``pooled.json`` and ``pooled.png`` and
+prints the table; a row whose logs are not all there is listed as missing.
+"""
+
+import json
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).parent
+sys.path.insert(0, str(HERE.parent))
+from pooling import pool, success_bars  # noqa: E402  (../pooling.py, shared with the other pool.py)
+
+RESULTS = HERE.parent.parent
+MINE, SPREAD, LONGER = HERE / "trials", HERE.parent / "spread" / "trials", HERE.parent / "longer" / "trials"
+S19 = (RESULTS / "play_s19" / "coverage", "spread-s19")
+S12 = (RESULTS / "play_s12" / "coverage_s1s2", "spread-s1+s2")
+PTB, BTS = "pineapple-table-bowl", "bowl-table-shelf"
+S5 = (0, 1, 2, 3, 4)
+BINS = ((0.0, 0.04), (0.04, 0.06), (0.06, 1.0))
+WARM, FIRST = "30000 + 30000 steps", "30000 steps"
+
+
+def row(task: str, label: str, folder: Path, name: str, layouts: tuple[Path, str], colour: str,
+        which: tuple[int, ...] = S5) -> tuple:
+    """(task, label, its logs, (coverage folder, run name) its distances refer to, colour)."""
+    return task, label, [folder / f"{task}-{name}-seed{s}.json" for s in which], layouts, colour
+
+
+ROWS = [
+    row(PTB, f"dp-play, s19 spread (dense), {FIRST}", MINE, "dp-spread-30k", S19, "C2"),
+    row(PTB, f"dp-play, s12 spread (sift), {FIRST}", SPREAD, "dp-spread-30k", S12, "C6"),
+    row(PTB, f"dp-demos156 (scripted), {FIRST} (seeds 0-2)", LONGER, "dp-demos156-30k", S19, "C3", (0, 1, 2)),
+    row(PTB, f"dp-play, s19 spread (dense), {WARM}", MINE, "dp-spread-warm60k", S19, "C2"),
+    row(PTB, f"dp-demos156 (scripted), {WARM}", LONGER, "dp-demos156-warm60k", S19, "C3"),
+    row(BTS, f"dp-play, s19 spread (dense), {FIRST}", MINE, "dp-spread-30k", S19, "C2"),
+    row(BTS, f"dp-play, s12 spread (sift), {FIRST}", SPREAD, "dp-spread-30k", S12, "C6"),
+    row(BTS, f"dp-demos171 (scripted), {FIRST}", LONGER, "dp-demos171-30k", S19, "C3"),
+    row(BTS, f"dp-play, s19 spread (dense), {WARM}", MINE, "dp-spread-warm60k", S19, "C2"),
+]
+
+
+def pooled_row(task: str, label: str, logs: list[Path], layouts: tuple[Path, str], colour: str) -> dict:
+    """One row: pooled successes with the Wilson interval, per seed, and per distance bin."""
+    missing = [p.name for p in logs if not p.is_file()]
+    folder, run = layouts
+    out: dict = {"task": task, "row": label, "files": [str(p.relative_to(HERE.parent)) for p in logs],
+                 "colour": colour, "distances_to": f"{folder.relative_to(RESULTS)}:{run}"}
+    if missing:
+        return {**out, "missing": missing}
+    nearest = json.loads((folder / f"coverage_{task}.json").read_text())["runs"][run]["nearest_per_trial_m"]
+    data = [json.loads(p.read_text()) for p in logs]
+    hits = []
+    for p, d in zip(logs, data, strict=True):
+        if d["task"] != task or d["trials"] != 20:
+            raise SystemExit(f"{p}: expected 20 trials of {task}, got {d['trials']} of {d['task']}")
+        hits += [(d["seed"] * 20 + r["trial"], bool(r["success"])) for r in d["results"]]
+    bins = []
+    for lo, hi in BINS:
+        inside = [ok for i, ok in hits if lo <= nearest[i] < hi]
+        bins.append({"from_m": lo, "to_m": hi, "trials": len(inside), "successes": sum(inside)})
+    return {**out, **pool(data), "by_distance": bins}
+
+
+def main() -> None:
+    rows = [pooled_row(*r) for r in ROWS]
+    (HERE / "pooled.json").write_text(json.dumps({"rows": rows}, indent=1) + "\n")
+    print("| task | row | successes | rate | 95 % CI | per seed | trials within 4 cm of play | 4-6 cm | "
+          "over 6 cm |\n|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        if "missing" in r:
+            print(f"| {r['task']} | {r['row']} | not run yet ({len(r['missing'])} logs missing) |" + " |" * 6)
+            continue
+        b = " | ".join(f"{x['successes']}/{x['trials']}" for x in r["by_distance"])
+        print(f"| {r['task']} | {r['row']} | {r['successes']}/{r['trials']} | {r['success_rate']:.2f} | "
+              f"{r['ci95'][0]:.2f}-{r['ci95'][1]:.2f} | {r['per_seed']} | {b} |")
+    print("\n(distance bins: to the s19 runs' layouts, except the s12 rows: to theirs)")
+    done = [r for r in rows if "missing" not in r]
+    if done:
+        success_bars(done, HERE / "pooled.png")
+
+
+if __name__ == "__main__":
+    main()
