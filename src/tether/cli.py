@@ -199,6 +199,85 @@ def demos_view(
         _fail(exc)
 
 
+@demos_app.command("trajectories")
+def demos_trajectories(
+    root: Annotated[Path, typer.Argument(help="Dataset directory.")],
+    out: Annotated[Path, typer.Option("--out", help="Trajectory file to write (.npz).")],
+    task: Annotated[list[str] | None, typer.Option("--task", help="Only this task (repeatable).")] = None,
+    successes_only: Annotated[bool, typer.Option("--successes-only")] = False,
+) -> None:
+    """Save a dataset's episodes without their frames (actions, states, labels, metadata): a file
+    small enough to commit, from which `tether sim rerender` rebuilds a simulated dataset."""
+    try:
+        from tether.data.trajectories import dataset_trajectories, save_trajectories
+
+        items = dataset_trajectories(root, task, successes_only)
+        save_trajectories(items, out)
+        _say(f"wrote {len(items)} episodes ({sum(len(t.episode) for t in items)} rows) to {out} "
+             f"({out.stat().st_size / 1e6:.1f} MB)")
+    except TetherError as exc:
+        _fail(exc)
+
+
+@sim_app.command("rerender")
+def sim_rerender(
+    source: Annotated[Path, typer.Argument(help="Dataset directory or trajectory file (.npz).")],
+    out: Annotated[Path, typer.Option("--out", help="Dataset to write (created, or resumed).")],
+    task: Annotated[list[str] | None, typer.Option("--task", help="Only this task (repeatable).")] = None,
+    config: ConfigOpt = None,
+    seed: Annotated[int, typer.Option("--seed", help="Camera noise seed.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON summary last.")] = False,
+) -> None:
+    """Execute recorded simulated episodes again from their recorded starts and record fresh frames
+    (privileged: reads the simulator's record of each start). Episodes whose replay leaves the
+    record are left out and counted."""
+    try:
+        from tether.data import EpisodeDataset
+        from tether.data.trajectories import dataset_trajectories, load_trajectories
+        from tether.sim.rerender import rerender
+        from tether.sim.world import SimWorld
+
+        items = load_trajectories(source) if source.is_file() else dataset_trajectories(source)
+        items = [t for t in items if not task or t.episode.task in task]
+        if not items:
+            raise TetherError(f"{source} has no episodes{' of ' + ', '.join(task) if task else ''}")
+        variants = {t.episode.metadata.get("variant") for t in items}
+        if len(variants) > 1:
+            raise TetherError(f"{source} mixes variants {sorted(map(str, variants))}: rerender one at a time")
+        variant = variants.pop()
+        with SimWorld(_load(config), variant=None if variant in (None, "default") else variant,
+                      noise_seed=seed) as world:
+            obs = world.observe()
+            cams = {c: (k.height, k.width) for c, k in obs.calibrations.items()}
+            if (out / "meta" / "info.json").exists():
+                ds = EpisodeDataset.open(out)
+                done = {json.dumps(((m.get("metadata") or {}).get("rerendered") or {}).get("from"),
+                                   sort_keys=True) for m in ds.episodes_meta()}
+                items = [t for t in items if json.dumps(t.source, sort_keys=True) not in done]
+            else:
+                ds = EpisodeDataset.create(out, int(round(world.control_hz)), cams)
+            with _bar(True) as bar:
+                tid = bar.add_task("rerender", total=len(items), status="")
+                kept = [0]
+
+                def on_episode(_t, r) -> None:
+                    kept[0] += r.kept
+                    bar.update(tid, advance=1, status=f"{kept[0]} kept")
+
+                rows = rerender(world, items, ds, on_episode)
+        dropped = [r for r in rows if not r["kept"]]
+        errs = [float(r["tcp_error_m"]) for r in rows if r["kept"]]
+        summary = {"source": str(source), "out": str(out), "episodes": len(rows),
+                   "kept": len(rows) - len(dropped), "dropped": [r["reason"] for r in dropped],
+                   "max_tcp_error_m": max(errs, default=None), "privileged": True}
+        _say(f"{summary['kept']}/{len(rows)} episodes re-rendered into {out}"
+             + (f"; left out: {', '.join(map(str, summary['dropped']))}" if dropped else ""))
+        if as_json:
+            print(json.dumps(summary))
+    except TetherError as exc:
+        _fail(exc)
+
+
 @app.command("eval")
 def eval_cmd(
     task: Annotated[str, typer.Option("--task")],
