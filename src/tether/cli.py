@@ -234,7 +234,7 @@ def sim_rerender(
     try:
         from tether.data import EpisodeDataset
         from tether.data.trajectories import dataset_trajectories, load_trajectories
-        from tether.sim.rerender import rerender
+        from tether.sim.rerender import pending, rerender
         from tether.sim.world import SimWorld
 
         items = load_trajectories(source) if source.is_file() else dataset_trajectories(source)
@@ -247,17 +247,13 @@ def sim_rerender(
         variant = variants.pop()
         with SimWorld(_load(config), variant=None if variant in (None, "default") else variant,
                       noise_seed=seed) as world:
-            obs = world.observe()
-            cams = {c: (k.height, k.width) for c, k in obs.calibrations.items()}
+            cams = {c: (k.height, k.width) for c, k in world.calibrations().items()}
             if (out / "meta" / "info.json").exists():
                 ds = EpisodeDataset.open(out)
-                done = {json.dumps(((m.get("metadata") or {}).get("rerendered") or {}).get("from"),
-                                   sort_keys=True) for m in ds.episodes_meta()}
-                items = [t for t in items if json.dumps(t.source, sort_keys=True) not in done]
             else:
                 ds = EpisodeDataset.create(out, int(round(world.control_hz)), cams)
             with _bar(True) as bar:
-                tid = bar.add_task("rerender", total=len(items), status="")
+                tid = bar.add_task("rerender", total=len(pending(items, ds)), status="")
                 kept = [0]
 
                 def on_episode(_t, r) -> None:

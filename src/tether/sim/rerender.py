@@ -11,6 +11,7 @@ state: it is a simulator tool, and every episode it writes says so in ``metadata
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -99,12 +100,13 @@ def replay(world: SimWorld, episode: Episode, *, tcp_tolerance_m: float = TCP_TO
 def rerender(world: SimWorld, items: Iterable[Trajectory], out: EpisodeDataset,
              on_episode: Callable[[Trajectory, Replayed], None] | None = None,
              **tolerances: float) -> list[dict[str, object]]:
-    """Replay every trajectory into ``out``; one record per trajectory (source, kept, errors)."""
+    """Replay every trajectory into ``out``, skipping those it already holds (a killed run resumes);
+    one record per trajectory replayed now (source, kept, errors)."""
     if set(out.cameras) != set(world.camera_names):
         raise SimError(f"{out.root} records cameras {sorted(out.cameras)}, this world has "
                        f"{sorted(world.camera_names)}")
     rows: list[dict[str, object]] = []
-    for t in items:
+    for t in pending(items, out):
         r = replay(world, t.episode, **tolerances)
         index = None
         if r.episode is not None:
@@ -117,3 +119,14 @@ def rerender(world: SimWorld, items: Iterable[Trajectory], out: EpisodeDataset,
         if on_episode is not None:
             on_episode(t, r)
     return rows
+
+
+def pending(items: Iterable[Trajectory], out: EpisodeDataset) -> list[Trajectory]:
+    """The trajectories whose re-rendered episode ``out`` does not hold yet."""
+    metas = (m.get("metadata") or {} for m in out.episodes_meta())
+    done = {_key((m.get("rerendered") or {}).get("from")) for m in metas}
+    return [t for t in items if _key(t.source) not in done]
+
+
+def _key(source: object) -> str:
+    return json.dumps(source, sort_keys=True)
