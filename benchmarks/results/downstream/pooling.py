@@ -1,6 +1,8 @@
 """What the downstream results folders' ``pool.py`` scripts share: pooling per-trial logs of
-``tether learn eval`` into one row, and the bar chart of such rows per task."""
+``tether learn eval`` into one row (also by each trial's distance to the nearest play layout), the
+table of such rows, and their bar chart per task."""
 
+import json
 from pathlib import Path
 
 from tether.play.stats import wilson
@@ -17,6 +19,43 @@ def pool(logs: list[dict]) -> dict:
         "ci95": list(wilson(k, n)),
         "per_seed": per_seed,
     }
+
+
+BINS = ((0.0, 0.04), (0.04, 0.06), (0.06, 1.0))  # m from a trial's layout to the nearest play layout
+
+
+def distance_row(task: str, logs: list[Path], nearest: list[float]) -> dict:
+    """:func:`pool` of ``logs`` (20 trials of ``task`` each) and its successes per distance bin;
+    ``nearest[seed * 20 + trial]`` is that trial's distance to the nearest play layout."""
+    data = [json.loads(p.read_text()) for p in logs]
+    hits = []
+    for p, d in zip(logs, data, strict=True):
+        if d["task"] != task or d["trials"] != 20:
+            raise SystemExit(f"{p}: expected 20 trials of {task}, got {d['trials']} of {d['task']}")
+        hits += [(d["seed"] * 20 + r["trial"], bool(r["success"])) for r in d["results"]]
+    bins = []
+    for lo, hi in BINS:
+        inside = [ok for i, ok in hits if lo <= nearest[i] < hi]
+        bins.append({"from_m": lo, "to_m": hi, "trials": len(inside), "successes": sum(inside)})
+    return {**pool(data), "by_distance": bins}
+
+
+def print_distance_table(rows: list[dict], footnote: str) -> None:
+    """The rows of :func:`distance_row` (or ``missing``) as a Markdown table, then ``footnote``."""
+    print(
+        "| task | row | successes | rate | 95 % CI | per seed | trials within 4 cm of play | 4-6 cm | "
+        "over 6 cm |\n|---|---|---|---|---|---|---|---|---|"
+    )
+    for r in rows:
+        if "missing" in r:
+            print(f"| {r['task']} | {r['row']} | not run yet ({len(r['missing'])} logs missing) |" + " |" * 6)
+            continue
+        b = " | ".join(f"{x['successes']}/{x['trials']}" for x in r["by_distance"])
+        print(
+            f"| {r['task']} | {r['row']} | {r['successes']}/{r['trials']} | {r['success_rate']:.2f} | "
+            f"{r['ci95'][0]:.2f}-{r['ci95'][1]:.2f} | {r['per_seed']} | {b} |"
+        )
+    print(f"\n{footnote}")
 
 
 def success_bars(rows: list[dict], path: Path, target: float = 0.8) -> None:

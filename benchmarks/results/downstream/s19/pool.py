@@ -16,7 +16,7 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE.parent))
-from pooling import pool, success_bars  # noqa: E402  (../pooling.py, shared with the other pool.py)
+from pooling import distance_row, print_distance_table, success_bars  # noqa: E402  (../pooling.py, shared with the other pool.py)
 
 RESULTS = HERE.parent.parent
 MINE, SPREAD, LONGER = HERE / "trials", HERE.parent / "spread" / "trials", HERE.parent / "longer" / "trials"
@@ -24,7 +24,6 @@ S19 = (RESULTS / "play_s19" / "coverage", "spread-s19")
 S12 = (RESULTS / "play_s12" / "coverage_s1s2", "spread-s1+s2")
 PTB, BTS = "pineapple-table-bowl", "bowl-table-shelf"
 S5 = (0, 1, 2, 3, 4)
-BINS = ((0.0, 0.04), (0.04, 0.06), (0.06, 1.0))
 WARM, FIRST = "30000 + 30000 steps", "30000 steps"
 
 
@@ -56,32 +55,13 @@ def pooled_row(task: str, label: str, logs: list[Path], layouts: tuple[Path, str
     if missing:
         return {**out, "missing": missing}
     nearest = json.loads((folder / f"coverage_{task}.json").read_text())["runs"][run]["nearest_per_trial_m"]
-    data = [json.loads(p.read_text()) for p in logs]
-    hits = []
-    for p, d in zip(logs, data, strict=True):
-        if d["task"] != task or d["trials"] != 20:
-            raise SystemExit(f"{p}: expected 20 trials of {task}, got {d['trials']} of {d['task']}")
-        hits += [(d["seed"] * 20 + r["trial"], bool(r["success"])) for r in d["results"]]
-    bins = []
-    for lo, hi in BINS:
-        inside = [ok for i, ok in hits if lo <= nearest[i] < hi]
-        bins.append({"from_m": lo, "to_m": hi, "trials": len(inside), "successes": sum(inside)})
-    return {**out, **pool(data), "by_distance": bins}
+    return {**out, **distance_row(task, logs, nearest)}
 
 
 def main() -> None:
     rows = [pooled_row(*r) for r in ROWS]
     (HERE / "pooled.json").write_text(json.dumps({"rows": rows}, indent=1) + "\n")
-    print("| task | row | successes | rate | 95 % CI | per seed | trials within 4 cm of play | 4-6 cm | "
-          "over 6 cm |\n|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        if "missing" in r:
-            print(f"| {r['task']} | {r['row']} | not run yet ({len(r['missing'])} logs missing) |" + " |" * 6)
-            continue
-        b = " | ".join(f"{x['successes']}/{x['trials']}" for x in r["by_distance"])
-        print(f"| {r['task']} | {r['row']} | {r['successes']}/{r['trials']} | {r['success_rate']:.2f} | "
-              f"{r['ci95'][0]:.2f}-{r['ci95'][1]:.2f} | {r['per_seed']} | {b} |")
-    print("\n(distance bins: to the s19 runs' layouts, except the s12 rows: to theirs)")
+    print_distance_table(rows, "(distance bins: to the s19 runs' layouts, except the s12 rows: to theirs)")
     done = [r for r in rows if "missing" not in r]
     if done:
         success_bars(done, HERE / "pooled.png")

@@ -17,13 +17,12 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE.parent))
-from pooling import pool, success_bars  # noqa: E402  (../pooling.py, shared with ../longer/pool.py)
+from pooling import distance_row, print_distance_table, success_bars  # noqa: E402  (../pooling.py, shared with ../longer/pool.py)
 
 LONGER = HERE.parent / "longer" / "trials"
 COVERAGE = HERE.parent.parent / "play_s12" / "coverage_s1s2"
 PTB, BTS = "pineapple-table-bowl", "bowl-table-shelf"
 S5 = (0, 1, 2, 3, 4)
-BINS = ((0.0, 0.04), (0.04, 0.06), (0.06, 1.0))
 SPREAD, SPOTS = "spread-s1+s2", "demo-spots-s1+s2"  # the play layouts a row's trial distances refer to
 WARM, FIRST = "30000 + 30000 steps", "30000 steps"
 
@@ -73,37 +72,15 @@ def pooled_row(task: str, label: str, logs: list[Path], layouts: str, colour: st
         return {**out, "missing": missing}
     runs = json.loads((COVERAGE / f"coverage_{task}.json").read_text())["runs"]
     nearest = runs[layouts]["nearest_per_trial_m"]
-    data = [json.loads(p.read_text()) for p in logs]
-    hits = []
-    for p, d in zip(logs, data, strict=True):
-        assert d["task"] == task and d["trials"] == 20, p
-        hits += [(d["seed"] * 20 + r["trial"], bool(r["success"])) for r in d["results"]]
-    bins = []
-    for lo, hi in BINS:
-        inside = [ok for i, ok in hits if lo <= nearest[i] < hi]
-        bins.append({"from_m": lo, "to_m": hi, "trials": len(inside), "successes": sum(inside)})
-    return {**out, **pool(data), "by_distance": bins}
+    return {**out, **distance_row(task, logs, nearest)}
 
 
 def main() -> None:
     rows = [pooled_row(*r) for r in ROWS]
     (HERE / "pooled.json").write_text(json.dumps({"rows": rows}, indent=1) + "\n")
-    print(
-        "| task | row | successes | rate | 95 % CI | per seed | trials within 4 cm of play | 4-6 cm | "
-        "over 6 cm |\n|---|---|---|---|---|---|---|---|---|"
+    print_distance_table(
+        rows, "(distance bins: to the spread runs' layouts, except the demo-spot rows: to theirs)"
     )
-    for r in rows:
-        if "missing" in r:
-            print(
-                f"| {r['task']} | {r['row']} | not run yet ({len(r['missing'])} logs missing) | | | | | | |"
-            )
-            continue
-        b = " | ".join(f"{x['successes']}/{x['trials']}" for x in r["by_distance"])
-        print(
-            f"| {r['task']} | {r['row']} | {r['successes']}/{r['trials']} | {r['success_rate']:.2f} | "
-            f"{r['ci95'][0]:.2f}-{r['ci95'][1]:.2f} | {r['per_seed']} | {b} |"
-        )
-    print("\n(distance bins: to the spread runs' layouts, except the demo-spot rows: to theirs)")
 
     done = [r for r in rows if "missing" not in r]
     if done:
