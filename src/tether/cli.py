@@ -232,8 +232,8 @@ def sim_rerender(
     (privileged: reads the simulator's record of each start). Episodes whose replay leaves the
     record are left out and counted."""
     try:
-        from tether.data import EpisodeDataset
         from tether.data.trajectories import dataset_trajectories, load_trajectories
+        from tether.sim.demos import open_or_create
         from tether.sim.rerender import pending, rerender
         from tether.sim.world import SimWorld
 
@@ -247,11 +247,7 @@ def sim_rerender(
         variant = variants.pop()
         with SimWorld(_load(config), variant=None if variant in (None, "default") else variant,
                       noise_seed=seed) as world:
-            cams = {c: (k.height, k.width) for c, k in world.calibrations().items()}
-            if (out / "meta" / "info.json").exists():
-                ds = EpisodeDataset.open(out)
-            else:
-                ds = EpisodeDataset.create(out, int(round(world.control_hz)), cams)
+            ds = open_or_create(out, world)
             with _bar(True) as bar:
                 tid = bar.add_task("rerender", total=len(pending(items, ds)), status="")
                 kept = [0]

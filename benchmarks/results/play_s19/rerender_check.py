@@ -12,8 +12,8 @@ import sys
 import time
 from pathlib import Path
 
-from tether.data import EpisodeDataset
 from tether.data.trajectories import load_trajectories
+from tether.sim.demos import open_or_create
 from tether.sim.rerender import rerender
 from tether.sim.world import SimWorld
 
@@ -25,11 +25,7 @@ def main() -> None:
     items = load_trajectories(src)
     t0, c0 = time.perf_counter(), time.process_time()
     with SimWorld() as world:
-        cams = {c: (k.height, k.width) for c, k in world.calibrations().items()}
-        if (out / "meta" / "info.json").exists():
-            ds = EpisodeDataset.open(out)
-        else:
-            ds = EpisodeDataset.create(out, int(round(world.control_hz)), cams)
+        ds = open_or_create(out, world)
         rows = rerender(world, items, ds, lambda t, r: print(t.source["index"], t.episode.task, r.reason,
                                                              f"{r.tcp_error_m * 1e3:.3f} mm", flush=True))
     kept = [r for r in rows if r["kept"]]
