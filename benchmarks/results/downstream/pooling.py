@@ -3,6 +3,8 @@
 table of such rows, and their bar chart per task."""
 
 import json
+import re
+from collections import Counter
 from pathlib import Path
 
 from tether.play.stats import wilson
@@ -38,6 +40,26 @@ def distance_row(task: str, logs: list[Path], nearest: list[float]) -> dict:
         inside = [ok for i, ok in hits if lo <= nearest[i] < hi]
         bins.append({"from_m": lo, "to_m": hi, "trials": len(inside), "successes": sum(inside)})
     return {**pool(data), "by_distance": bins}
+
+
+def failure_kinds(logs: list[Path]) -> dict[str, int]:
+    """How the failed trials of ``logs`` failed, by the evaluation's reason with distances taken out
+    (``"pineapple ended at table, not bowl"``: never lifted or dropped; ``... at fallen``: knocked over)."""
+    kinds: Counter[str] = Counter()
+    for p in logs:
+        for r in json.loads(p.read_text())["results"]:
+            if not r["success"]:
+                kinds[re.sub(r"\(moved [0-9.]+ m\)", "(moved)", r.get("reason", "unknown"))] += 1
+    return dict(kinds.most_common())
+
+
+def print_failure_table(rows: list[dict]) -> None:
+    """The ``failures`` (:func:`failure_kinds`) of the rows that have them, one line per row."""
+    print("\n| task | row | failures, by kind |\n|---|---|---|")
+    for r in rows:
+        if "failures" in r:
+            kinds = "; ".join(f"{n} {k}" for k, n in r["failures"].items()) or "none"
+            print(f"| {r['task']} | {r['row']} | {kinds} |")
 
 
 def print_distance_table(rows: list[dict], footnote: str) -> None:

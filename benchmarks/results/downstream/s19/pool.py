@@ -16,7 +16,7 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE.parent))
-from pooling import distance_row, print_distance_table, success_bars  # noqa: E402  (../pooling.py, shared with the other pool.py)
+from pooling import distance_row, failure_kinds, print_distance_table, print_failure_table, success_bars  # noqa: E402  (../pooling.py, shared with the other pool.py)
 
 RESULTS = HERE.parent.parent
 MINE, SPREAD, LONGER = HERE / "trials", HERE.parent / "spread" / "trials", HERE.parent / "longer" / "trials"
@@ -27,8 +27,15 @@ S5 = (0, 1, 2, 3, 4)
 WARM, FIRST = "30000 + 30000 steps", "30000 steps"
 
 
-def row(task: str, label: str, folder: Path, name: str, layouts: tuple[Path, str], colour: str,
-        which: tuple[int, ...] = S5) -> tuple:
+def row(
+    task: str,
+    label: str,
+    folder: Path,
+    name: str,
+    layouts: tuple[Path, str],
+    colour: str,
+    which: tuple[int, ...] = S5,
+) -> tuple:
     """(task, label, its logs, (coverage folder, run name) its distances refer to, colour)."""
     return task, label, [folder / f"{task}-{name}-seed{s}.json" for s in which], layouts, colour
 
@@ -50,18 +57,24 @@ def pooled_row(task: str, label: str, logs: list[Path], layouts: tuple[Path, str
     """One row: pooled successes with the Wilson interval, per seed, and per distance bin."""
     missing = [p.name for p in logs if not p.is_file()]
     folder, run = layouts
-    out: dict = {"task": task, "row": label, "files": [str(p.relative_to(HERE.parent)) for p in logs],
-                 "colour": colour, "distances_to": f"{folder.relative_to(RESULTS)}:{run}"}
+    out: dict = {
+        "task": task,
+        "row": label,
+        "files": [str(p.relative_to(HERE.parent)) for p in logs],
+        "colour": colour,
+        "distances_to": f"{folder.relative_to(RESULTS)}:{run}",
+    }
     if missing:
         return {**out, "missing": missing}
     nearest = json.loads((folder / f"coverage_{task}.json").read_text())["runs"][run]["nearest_per_trial_m"]
-    return {**out, **distance_row(task, logs, nearest)}
+    return {**out, **distance_row(task, logs, nearest), "failures": failure_kinds(logs)}
 
 
 def main() -> None:
     rows = [pooled_row(*r) for r in ROWS]
     (HERE / "pooled.json").write_text(json.dumps({"rows": rows}, indent=1) + "\n")
     print_distance_table(rows, "(distance bins: to the s19 runs' layouts, except the s12 rows: to theirs)")
+    print_failure_table(rows)
     done = [r for r in rows if "missing" not in r]
     if done:
         success_bars(done, HERE / "pooled.png")
