@@ -1,7 +1,8 @@
 """Pool the per-trial logs of the DP rows on the nineteenth session's spread play runs and compare them
 with the earlier rows: ``python benchmarks/results/downstream/s19/pool.py`` (reads committed files only).
 
-Rows: this folder's ``trials/`` (DP on ``../../play_s19/spread_s{1,2}``, dense matcher), the twelfth
+Rows: this folder's ``trials/`` (DP on ``../../play_s19/spread_s{1,2}``, dense matcher, and, from
+``run_scripted.sh``, on as many scripted demos recorded and trained on the same code), the twelfth
 session's DP on the sift spread runs (``../spread/trials/``) and the scripted rows (``../longer/trials/``),
 every one at the same budget and procedure, eval seeds 0-4 x 20 trials unless it says otherwise. Each
 trial is joined with its distance to the nearest layout before a play success of that task (fruit and
@@ -45,11 +46,15 @@ ROWS = [
     row(PTB, f"dp-play, s12 spread (sift), {FIRST}", SPREAD, "dp-spread-30k", S12, "C6"),
     row(PTB, f"dp-demos156 (scripted), {FIRST} (seeds 0-2)", LONGER, "dp-demos156-30k", S19, "C3", (0, 1, 2)),
     row(PTB, f"dp-play, s19 spread (dense), {WARM}", MINE, "dp-spread-warm60k", S19, "C2"),
+    row(PTB, f"dp-demos154 (scripted, s19 code), {FIRST}", MINE, "dp-demos154-s20-30k", S19, "C1"),
+    row(PTB, f"dp-demos154 (scripted, s19 code), {WARM}", MINE, "dp-demos154-s20-warm60k", S19, "C1"),
     row(PTB, f"dp-demos156 (scripted), {WARM}", LONGER, "dp-demos156-warm60k", S19, "C3"),
     row(BTS, f"dp-play, s19 spread (dense), {FIRST}", MINE, "dp-spread-30k", S19, "C2"),
     row(BTS, f"dp-play, s12 spread (sift), {FIRST}", SPREAD, "dp-spread-30k", S12, "C6"),
     row(BTS, f"dp-demos171 (scripted), {FIRST}", LONGER, "dp-demos171-30k", S19, "C3"),
     row(BTS, f"dp-play, s19 spread (dense), {WARM}", MINE, "dp-spread-warm60k", S19, "C2"),
+    row(BTS, f"dp-demos166 (scripted, s19 code), {FIRST}", MINE, "dp-demos166-s20-30k", S19, "C1"),
+    row(BTS, f"dp-demos166 (scripted, s19 code), {WARM}", MINE, "dp-demos166-s20-warm60k", S19, "C1"),
 ]
 
 
