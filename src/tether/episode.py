@@ -32,6 +32,11 @@ STATE_NAMES: tuple[str, ...] = (
 )
 ACTION_DIM = len(ACTION_NAMES)
 STATE_DIM = len(STATE_NAMES)
+# columns of a state row, by what they hold
+STATE_JOINTS = slice(STATE_NAMES.index("joint1"), STATE_NAMES.index("joint7") + 1)
+STATE_WIDTH = STATE_NAMES.index("finger_width")
+STATE_TCP = slice(STATE_NAMES.index("tcp_x"), STATE_NAMES.index("tcp_z") + 1)
+STATE_TCP_QUAT = slice(STATE_NAMES.index("tcp_qw"), STATE_NAMES.index("tcp_qz") + 1)
 
 
 @dataclass

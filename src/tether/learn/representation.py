@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from tether.episode import ACTION_DIM, STATE_DIM, STATE_NAMES
+from tether.episode import ACTION_DIM, STATE_DIM, STATE_TCP, STATE_TCP_QUAT, STATE_WIDTH
 from tether.learn.errors import LearnError
 from tether.rotations import matrix_to_quat, quat_to_matrix
 
@@ -21,9 +21,6 @@ PROPRIO_DIM = 10
 # entries, finger width m): a top-down gripper's tilt entries barely move in training (~0.015),
 # and a 1 degree tilt at run time must not read as a value far outside anything seen
 PROPRIO_MIN_SPAN = np.array([0.02] * 3 + [0.2] * 6 + [0.04])
-_TCP = slice(STATE_NAMES.index("tcp_x"), STATE_NAMES.index("tcp_z") + 1)
-_TCP_QUAT = slice(STATE_NAMES.index("tcp_qw"), STATE_NAMES.index("tcp_qz") + 1)
-_WIDTH = STATE_NAMES.index("finger_width")
 
 FloatArray = NDArray[np.float64]
 
@@ -64,4 +61,5 @@ def state_to_proprio(state: ArrayLike) -> FloatArray:
     s = np.atleast_2d(np.asarray(state, float))
     if s.shape[1] != STATE_DIM:
         raise LearnError(f"robot state rows must have {STATE_DIM} values, got {s.shape}")
-    return np.concatenate([s[:, _TCP], quat_to_6d(s[:, _TCP_QUAT]), s[:, _WIDTH : _WIDTH + 1]], axis=1)
+    width = s[:, STATE_WIDTH : STATE_WIDTH + 1]
+    return np.concatenate([s[:, STATE_TCP], quat_to_6d(s[:, STATE_TCP_QUAT]), width], axis=1)

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from tether.data.trajectories import Trajectory
-from tether.episode import STATE_NAMES, Episode
+from tether.episode import STATE_JOINTS, STATE_TCP, Episode
 from tether.errors import SimError
 from tether.world import Recording
 
@@ -31,8 +31,6 @@ if TYPE_CHECKING:
 SIM_KEYS = ("variant", "scene", "roles", "initial_objects", "final_objects")
 TCP_TOLERANCE_M = 1e-3  # recorded and replayed TCP positions, any row
 OBJECT_TOLERANCE_M = 5e-3  # recorded and replayed final object positions
-JOINTS = slice(STATE_NAMES.index("joint1"), STATE_NAMES.index("joint7") + 1)  # of a state row
-TCP = slice(STATE_NAMES.index("tcp_x"), STATE_NAMES.index("tcp_z") + 1)
 
 
 @dataclass(frozen=True)
@@ -75,7 +73,7 @@ def replay(world: SimWorld, episode: Episode, *, tcp_tolerance_m: float = TCP_TO
     if unknown:
         raise SimError(f"the episode's objects {unknown} are not in this world ({world.object_names})")
     world.reset({}, settle=False)
-    world.reset_robot(episode.state[0, JOINTS])
+    world.reset_robot(episode.state[0, STATE_JOINTS])
     world.pose_objects(objects)
     start = {n: ObjectPose(np.asarray(p["position"], float), np.asarray(p["quat"], float))
              for n, p in objects.items()}
@@ -84,7 +82,7 @@ def replay(world: SimWorld, episode: Episode, *, tcp_tolerance_m: float = TCP_TO
     if out.episode is None:
         return Replayed(None, float("inf"), float("inf"), False, f"not executed: {out.reason}")
     new = out.episode
-    tcp = float(np.abs(new.state[:, TCP] - episode.state[:, TCP]).max())
+    tcp = float(np.abs(new.state[:, STATE_TCP] - episode.state[:, STATE_TCP]).max())
     final = meta.get("final_objects") or {}
     now = new.metadata["final_objects"]
     obj = max((float(np.linalg.norm(np.subtract(now[n]["position"], p["position"])))

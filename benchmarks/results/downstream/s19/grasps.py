@@ -9,20 +9,14 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from tether.data.trajectories import load_trajectories
-from tether.episode import ACTION_NAMES, STATE_NAMES
+from tether.episode import ACTION_NAMES, STATE_TCP, STATE_TCP_QUAT
+from tether.rotations import yaw_of
 
 FILES = Path(__file__).parents[2] / "play_s19" / "trajectories"
 TASK = "pineapple-table-bowl"
 GRIP = ACTION_NAMES.index("gripper")
-TCP = slice(STATE_NAMES.index("tcp_x"), STATE_NAMES.index("tcp_z") + 1)
-QUAT = slice(STATE_NAMES.index("tcp_qw"), STATE_NAMES.index("tcp_qz") + 1)
-
-
-def yaw(wxyz: np.ndarray) -> float:
-    return float(Rotation.from_quat(np.roll(np.asarray(wxyz, float), -1)).as_euler("xyz")[2])
 
 
 def main() -> None:
@@ -34,8 +28,8 @@ def main() -> None:
                 continue
             i = int(np.nonzero(e.actions[:, GRIP] > 0.5)[0][0])
             fruit = e.metadata["initial_objects"][e.metadata["roles"]["fruit"]]
-            offsets.append(e.state[i, TCP] - np.asarray(fruit["position"]))
-            rel = yaw(e.state[i, QUAT]) - yaw(fruit["quat"])
+            offsets.append(e.state[i, STATE_TCP] - np.asarray(fruit["position"]))
+            rel = yaw_of(e.state[i, STATE_TCP_QUAT]) - yaw_of(fruit["quat"])
             yaws.append(np.degrees((rel + np.pi / 2) % np.pi - np.pi / 2))
             lengths.append(len(e.actions))
             sources[e.metadata["play"]["act"]["source"]] += 1
