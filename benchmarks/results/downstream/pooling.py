@@ -26,15 +26,19 @@ def pool(logs: list[dict]) -> dict:
 BINS = ((0.0, 0.04), (0.04, 0.06), (0.06, 1.0))  # m from a trial's layout to the nearest play layout
 
 
-def distance_row(task: str, logs: list[Path], nearest: list[float]) -> dict:
-    """:func:`pool` of ``logs`` (20 trials of ``task`` each) and its successes per distance bin;
-    ``nearest[seed * 20 + trial]`` is that trial's distance to the nearest play layout."""
+def load_logs(task: str, logs: list[Path]) -> list[dict]:
+    """The per-trial logs at ``logs``, read once, each checked to hold 20 trials of ``task``."""
     data = [json.loads(p.read_text()) for p in logs]
-    hits = []
     for p, d in zip(logs, data, strict=True):
         if d["task"] != task or d["trials"] != 20:
             raise SystemExit(f"{p}: expected 20 trials of {task}, got {d['trials']} of {d['task']}")
-        hits += [(d["seed"] * 20 + r["trial"], bool(r["success"])) for r in d["results"]]
+    return data
+
+
+def distance_row(data: list[dict], nearest: list[float]) -> dict:
+    """:func:`pool` of the logs ``data`` (from :func:`load_logs`) and its successes per distance bin;
+    ``nearest[seed * 20 + trial]`` is that trial's distance to the nearest play layout."""
+    hits = [(d["seed"] * 20 + r["trial"], bool(r["success"])) for d in data for r in d["results"]]
     bins = []
     for lo, hi in BINS:
         inside = [ok for i, ok in hits if lo <= nearest[i] < hi]
@@ -42,12 +46,12 @@ def distance_row(task: str, logs: list[Path], nearest: list[float]) -> dict:
     return {**pool(data), "by_distance": bins}
 
 
-def failure_kinds(logs: list[Path]) -> dict[str, int]:
-    """How the failed trials of ``logs`` failed, by the evaluation's reason with distances taken out
+def failure_kinds(data: list[dict]) -> dict[str, int]:
+    """How the failed trials of the logs ``data`` failed, by the evaluation's reason with distances taken out
     (``"pineapple ended at table, not bowl"``: never lifted or dropped; ``... at fallen``: knocked over)."""
     kinds: Counter[str] = Counter()
-    for p in logs:
-        for r in json.loads(p.read_text())["results"]:
+    for d in data:
+        for r in d["results"]:
             if not r["success"]:
                 kinds[re.sub(r"\(moved [0-9.]+ m\)", "(moved)", r.get("reason", "unknown"))] += 1
     return dict(kinds.most_common())

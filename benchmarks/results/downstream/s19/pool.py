@@ -17,7 +17,14 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE.parent))
-from pooling import distance_row, failure_kinds, print_distance_table, print_failure_table, success_bars  # noqa: E402  (../pooling.py, shared with the other pool.py)
+from pooling import (  # noqa: E402  (../pooling.py, shared with the other pool.py)
+    distance_row,
+    failure_kinds,
+    load_logs,
+    print_distance_table,
+    print_failure_table,
+    success_bars,
+)
 
 RESULTS = HERE.parent.parent
 MINE, SPREAD, LONGER = HERE / "trials", HERE.parent / "spread" / "trials", HERE.parent / "longer" / "trials"
@@ -72,7 +79,8 @@ def pooled_row(task: str, label: str, logs: list[Path], layouts: tuple[Path, str
     if missing:
         return {**out, "missing": missing}
     nearest = json.loads((folder / f"coverage_{task}.json").read_text())["runs"][run]["nearest_per_trial_m"]
-    return {**out, **distance_row(task, logs, nearest), "failures": failure_kinds(logs)}
+    data = load_logs(task, logs)
+    return {**out, **distance_row(data, nearest), "failures": failure_kinds(data)}
 
 
 def main() -> None:

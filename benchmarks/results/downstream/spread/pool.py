@@ -17,7 +17,7 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE.parent))
-from pooling import distance_row, print_distance_table, success_bars  # noqa: E402  (../pooling.py, shared with ../longer/pool.py)
+from pooling import distance_row, load_logs, print_distance_table, success_bars  # noqa: E402  (../pooling.py, shared with ../longer/pool.py)
 
 LONGER = HERE.parent / "longer" / "trials"
 COVERAGE = HERE.parent.parent / "play_s12" / "coverage_s1s2"
@@ -72,7 +72,7 @@ def pooled_row(task: str, label: str, logs: list[Path], layouts: str, colour: st
         return {**out, "missing": missing}
     runs = json.loads((COVERAGE / f"coverage_{task}.json").read_text())["runs"]
     nearest = runs[layouts]["nearest_per_trial_m"]
-    return {**out, **distance_row(task, logs, nearest)}
+    return {**out, **distance_row(load_logs(task, logs), nearest)}
 
 
 def main() -> None:
