@@ -11,6 +11,8 @@ third of a play attempt's CPU, so the faster preset wins.
 
 from __future__ import annotations
 
+import logging
+import time
 from pathlib import Path
 
 import imageio_ffmpeg
@@ -29,6 +31,13 @@ VIDEO_CRF = 17
 VIDEO_GOP = 10
 VIDEO_PRESET = "ultrafast"  # see the module docstring
 _SWS_FLAGS = ["-sws_flags", "accurate_rnd+full_chroma_int"]
+# imageio-ffmpeg waits a fixed 10 s (wall) for ffmpeg's stream header, then kills it and says "Could not
+# load meta information", as it does for a broken file. On a starved machine (training at nice 19 beside
+# play on 2 cores) a sound file can take longer than that, so a failure after most of that wait is tried
+# again; one that comes quickly is the file's fault.
+_HEADER_WAIT_S = 10.0
+_HEADER_TRIES = 3
+_log = logging.getLogger(__name__)
 
 
 def encode_videos(jobs: dict[Path, NDArray[np.uint8]], fps: int) -> None:
@@ -71,6 +80,33 @@ def decode_video(
     path: Path, count: int, start_s: float, fps: int, size: tuple[int, int]
 ) -> NDArray[np.uint8]:
     """``count`` frames starting at time ``start_s``; exact as long as pts are k / fps."""
+    attempt = 0
+    while True:
+        attempt += 1
+        t0 = time.monotonic()
+        try:
+            return _decode_once(path, count, start_s, fps, size)
+        except _NoHeaderError as exc:
+            slow = time.monotonic() - t0 >= 0.9 * _HEADER_WAIT_S
+            if slow and attempt < _HEADER_TRIES:
+                _log.warning("ffmpeg gave no header for %s within %.0f s; trying again", path, _HEADER_WAIT_S)
+                continue
+            why = (
+                f"ffmpeg gave no stream header within {_HEADER_WAIT_S:.0f} s, {attempt} times "
+                "(is the machine starved of CPU?)"
+                if slow
+                else str(exc.__cause__)
+            )
+            raise DatasetError(f"cannot decode video {path}: {why}") from exc.__cause__
+
+
+class _NoHeaderError(Exception):
+    """ffmpeg died or was killed before it described the stream."""
+
+
+def _decode_once(
+    path: Path, count: int, start_s: float, fps: int, size: tuple[int, int]
+) -> NDArray[np.uint8]:
     h, w = size
     input_params = []
     seek = start_s - 0.5 / fps  # half a frame early: rounding must not skip the first frame
@@ -84,7 +120,10 @@ def decode_video(
     out = np.empty((count, h, w, 3), np.uint8)
     got = 0
     try:
-        meta = next(reader)
+        try:
+            meta = next(reader)
+        except (OSError, RuntimeError, StopIteration) as exc:
+            raise _NoHeaderError() from exc
         if tuple(meta["size"]) != (w, h):
             raise DatasetError(f"video {path} is {meta['size']} (w, h), expected {(w, h)}")
         for raw in reader:
