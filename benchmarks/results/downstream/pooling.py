@@ -7,7 +7,7 @@ import re
 from collections import Counter
 from pathlib import Path
 
-from tether.play.stats import wilson
+from tether.play.stats import newcombe, wilson
 
 
 def pool(logs: list[dict]) -> dict:
@@ -64,6 +64,32 @@ def print_failure_table(rows: list[dict]) -> None:
         if "failures" in r:
             kinds = "; ".join(f"{n} {k}" for k, n in r["failures"].items()) or "none"
             print(f"| {r['task']} | {r['row']} | {kinds} |")
+
+
+def compare(rows: list[dict], label: str, task: str, row: str, baseline: str, margin: float = 0.05) -> dict:
+    """``row`` minus ``baseline`` (two rows of ``task`` by label): the difference of the pooled rates,
+    its 95 % Newcombe interval, and whether ``row`` is at most ``margin`` below (issue 11's target)."""
+    a, b = (next(r for r in rows if r["task"] == task and r["row"] == x) for x in (row, baseline))
+    out: dict = {"label": label, "task": task, "row": row, "baseline": baseline, "margin": margin}
+    if "missing" in a or "missing" in b:
+        return {**out, "missing": True}
+    d = a["success_rate"] - b["success_rate"]
+    ci = newcombe(a["successes"], a["trials"], b["successes"], b["trials"])
+    return {**out, "difference": round(d, 4), "ci95": [round(x, 4) for x in ci], "met": d >= -margin - 1e-9}
+
+
+def print_comparisons(comparisons: list[dict]) -> None:
+    """:func:`compare` results, one line each (by their ``label``)."""
+    print("\n| task | comparison | difference | 95 % CI (Newcombe) | at most 0.05 below |")
+    print("|---|---|---|---|---|")
+    for c in comparisons:
+        what = c["label"]
+        if c.get("missing"):
+            print(f"| {c['task']} | {what} | not run yet | | |")
+            continue
+        lo, hi = c["ci95"]
+        verdict = "met" if c["met"] else f"missed by {-c['difference'] - c['margin']:.2f}"
+        print(f"| {c['task']} | {what} | {c['difference']:+.2f} | {lo:+.2f} to {hi:+.2f} | {verdict} |")
 
 
 def print_distance_table(rows: list[dict], footnote: str) -> None:

@@ -162,6 +162,15 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return (float(max(0.0, c - h)), float(min(1.0, c + h)))
 
 
+def newcombe(k1: int, n1: int, k2: int, n2: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % interval of the difference of rates k1/n1 - k2/n2 from the two Wilson intervals
+    (Newcombe's hybrid score method): what "is row 1 below row 2 by more than x" needs."""
+    p1, p2 = k1 / max(n1, 1), k2 / max(n2, 1)
+    (l1, u1), (l2, u2) = wilson(k1, n1, z), wilson(k2, n2, z)
+    d = p1 - p2
+    return (float(d - np.hypot(p1 - l1, u2 - p2)), float(d + np.hypot(u1 - p1, p2 - l2)))
+
+
 PREDICATES = ("location", "upright", "on_table", "in_reach")
 SCORED_LOCATIONS = ("table", "shelf", "bowl", "fallen")
 

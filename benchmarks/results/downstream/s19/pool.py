@@ -2,7 +2,8 @@
 with the earlier rows: ``python benchmarks/results/downstream/s19/pool.py`` (reads committed files only).
 
 Rows: this folder's ``trials/`` (DP on ``../../play_s19/spread_s{1,2}``, dense matcher, and, from
-``run_scripted.sh``, on as many scripted demos recorded and trained on the same code), the twelfth
+``run_scripted.sh``, on as many scripted demos recorded and trained on the same code; from
+``run_demos10.sh``, on play's 10 demos; from ``run_tether.py``, the Tether policy itself), the twelfth
 session's DP on the sift spread runs (``../spread/trials/``) and the scripted rows (``../longer/trials/``),
 every one at the same budget and procedure, eval seeds 0-4 x 20 trials unless it says otherwise. Each
 trial is joined with its distance to the nearest layout before a play success of that task (fruit and
@@ -18,9 +19,11 @@ from pathlib import Path
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE.parent))
 from pooling import (  # noqa: E402  (../pooling.py, shared with the other pool.py)
+    compare,
     distance_row,
     failure_kinds,
     load_logs,
+    print_comparisons,
     print_distance_table,
     print_failure_table,
     success_bars,
@@ -56,12 +59,27 @@ ROWS = [
     row(PTB, f"dp-demos154 (scripted, s19 code), {FIRST}", MINE, "dp-demos154-s20-30k", S19, "C1"),
     row(PTB, f"dp-demos154 (scripted, s19 code), {WARM}", MINE, "dp-demos154-s20-warm60k", S19, "C1"),
     row(PTB, f"dp-demos156 (scripted), {WARM}", LONGER, "dp-demos156-warm60k", S19, "C3"),
+    row(PTB, f"dp-demos10 (play's 10 demos, s19 code), {FIRST}", MINE, "dp-demos10-s21-30k", S19, "C7"),
+    row(PTB, f"dp-demos10 (play's 10 demos, s19 code), {WARM}", MINE, "dp-demos10-s21-warm60k", S19, "C7"),
+    row(PTB, "Tether policy, play's 10 demos (dense), s19 code", MINE, "tether", S19, "C0"),
     row(BTS, f"dp-play, s19 spread (dense), {FIRST}", MINE, "dp-spread-30k", S19, "C2"),
     row(BTS, f"dp-play, s12 spread (sift), {FIRST}", SPREAD, "dp-spread-30k", S12, "C6"),
     row(BTS, f"dp-demos171 (scripted), {FIRST}", LONGER, "dp-demos171-30k", S19, "C3"),
     row(BTS, f"dp-play, s19 spread (dense), {WARM}", MINE, "dp-spread-warm60k", S19, "C2"),
     row(BTS, f"dp-demos166 (scripted, s19 code), {FIRST}", MINE, "dp-demos166-s20-30k", S19, "C1"),
     row(BTS, f"dp-demos166 (scripted, s19 code), {WARM}", MINE, "dp-demos166-s20-warm60k", S19, "C1"),
+    row(BTS, f"dp-demos10 (play's 10 demos, s19 code), {FIRST}", MINE, "dp-demos10-s21-30k", S19, "C7"),
+    row(BTS, f"dp-demos10 (play's 10 demos, s19 code), {WARM}", MINE, "dp-demos10-s21-warm60k", S19, "C7"),
+    row(BTS, "Tether policy, play's 10 demos (dense), s19 code", MINE, "tether", S19, "C0"),
+]
+
+
+PLAY, SCRIPTED = "dp-play, s19 spread (dense), {}", "dp-demos{} (scripted, s19 code), {}"
+# play against as many scripted demos on the same code, at each budget
+PAIRS = [
+    (f"play minus {n} scripted demos, {b}", task, PLAY.format(b), SCRIPTED.format(n, b))
+    for task, n in ((PTB, 154), (BTS, 166))
+    for b in (FIRST, WARM)
 ]
 
 
@@ -85,9 +103,11 @@ def pooled_row(task: str, label: str, logs: list[Path], layouts: tuple[Path, str
 
 def main() -> None:
     rows = [pooled_row(*r) for r in ROWS]
-    (HERE / "pooled.json").write_text(json.dumps({"rows": rows}, indent=1) + "\n")
     print_distance_table(rows, "(distance bins: to the s19 runs' layouts, except the s12 rows: to theirs)")
     print_failure_table(rows)
+    comparisons = [compare(rows, *p) for p in PAIRS]
+    print_comparisons(comparisons)
+    (HERE / "pooled.json").write_text(json.dumps({"rows": rows, "comparisons": comparisons}, indent=1) + "\n")
     done = [r for r in rows if "missing" not in r]
     if done:
         success_bars(done, HERE / "pooled.png")
