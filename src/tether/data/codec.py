@@ -95,7 +95,7 @@ def decode_video(
                 f"ffmpeg gave no stream header within {_HEADER_WAIT_S:.0f} s, {attempt} times "
                 "(is the machine starved of CPU?)"
                 if slow
-                else str(exc.__cause__)
+                else str(exc.__cause__) or f"ffmpeg gave no frames ({type(exc.__cause__).__name__})"
             )
             raise DatasetError(f"cannot decode video {path}: {why}") from exc.__cause__
 
