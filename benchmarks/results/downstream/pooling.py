@@ -66,21 +66,25 @@ def print_failure_table(rows: list[dict]) -> None:
             print(f"| {r['task']} | {r['row']} | {kinds} |")
 
 
-def compare(rows: list[dict], label: str, task: str, row: str, baseline: str, margin: float = 0.05) -> dict:
+def compare(
+    rows: list[dict], label: str, task: str, row: str, baseline: str, margin: float | None = 0.05
+) -> dict:
     """``row`` minus ``baseline`` (two rows of ``task`` by label): the difference of the pooled rates,
-    its 95 % Newcombe interval, and whether ``row`` is at most ``margin`` below (issue 11's target)."""
+    its 95 % Newcombe interval, and whether ``row`` is at most ``margin`` below (issue 11's target) or,
+    with ``margin=None``, whether it is clearly above (the interval excludes 0)."""
     a, b = (next(r for r in rows if r["task"] == task and r["row"] == x) for x in (row, baseline))
     out: dict = {"label": label, "task": task, "row": row, "baseline": baseline, "margin": margin}
     if "missing" in a or "missing" in b:
         return {**out, "missing": True}
     d = a["success_rate"] - b["success_rate"]
     ci = newcombe(a["successes"], a["trials"], b["successes"], b["trials"])
-    return {**out, "difference": round(d, 4), "ci95": [round(x, 4) for x in ci], "met": d >= -margin - 1e-9}
+    met = ci[0] > 0 if margin is None else d >= -margin - 1e-9
+    return {**out, "difference": round(d, 4), "ci95": [round(x, 4) for x in ci], "met": bool(met)}
 
 
 def print_comparisons(comparisons: list[dict]) -> None:
     """:func:`compare` results, one line each (by their ``label``)."""
-    print("\n| task | comparison | difference | 95 % CI (Newcombe) | at most 0.05 below |")
+    print("\n| task | comparison | difference | 95 % CI (Newcombe) | target |")
     print("|---|---|---|---|---|")
     for c in comparisons:
         what = c["label"]
@@ -88,7 +92,11 @@ def print_comparisons(comparisons: list[dict]) -> None:
             print(f"| {c['task']} | {what} | not run yet | | |")
             continue
         lo, hi = c["ci95"]
-        verdict = "met" if c["met"] else f"missed by {-c['difference'] - c['margin']:.2f}"
+        if c["margin"] is None:
+            verdict = "clearly above: met" if c["met"] else "not clearly above: missed"
+        else:
+            short = -c["difference"] - c["margin"]
+            verdict = f"at most {c['margin']} below: " + ("met" if c["met"] else f"missed by {short:.2f}")
         print(f"| {c['task']} | {what} | {c['difference']:+.2f} | {lo:+.2f} to {hi:+.2f} | {verdict} |")
 
 

@@ -81,6 +81,14 @@ PAIRS = [
     for task, n in ((PTB, 154), (BTS, 166))
     for b in (FIRST, WARM)
 ]
+# play and scripted demos against play's own 10 demos (issue 11: "DP on 10 demos clearly below both")
+TEN = "dp-demos10 (play's 10 demos, s19 code), {}"
+PAIRS += [
+    (f"{what} minus play's 10 demos, {b}", t, row.format(*args, b), TEN.format(b), None)
+    for t, n in ((PTB, 154), (BTS, 166))
+    for what, row, args in (("play", PLAY, ()), (f"{n} scripted demos", SCRIPTED, (n,)))
+    for b in (FIRST, WARM)
+]
 
 
 def pooled_row(task: str, label: str, logs: list[Path], layouts: tuple[Path, str], colour: str) -> dict:
