@@ -1,7 +1,8 @@
-"""tether.play.stats' intervals against published worked examples."""
+"""tether.play.stats' intervals: the score equation, and a published worked example."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from tether.play.stats import newcombe, wilson
@@ -9,8 +10,10 @@ from tether.play.stats import newcombe, wilson
 
 def test_wilson_interval() -> None:
     assert wilson(0, 0) == (0.0, 1.0)
-    lo, hi = wilson(56, 70)  # Newcombe (1998), example (a), first proportion
-    assert lo == pytest.approx(0.6920, abs=5e-4) and hi == pytest.approx(0.8768, abs=5e-4)
+    # the score interval's bounds b solve |k/n - b| = z sqrt(b (1 - b) / n)
+    for k, n in ((56, 70), (84, 100), (3, 20)):
+        for b in wilson(k, n):
+            assert abs(k / n - b) == pytest.approx(1.96 * np.sqrt(b * (1 - b) / n), abs=1e-9)
     assert wilson(20, 20)[1] == 1.0 and wilson(0, 20)[0] == 0.0
 
 
