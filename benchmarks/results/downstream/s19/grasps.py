@@ -64,8 +64,9 @@ def summary(name: str, rows: list[dict]) -> dict:
 
 
 def main(datasets: list[str]) -> None:
-    sets = {f"play_s19/trajectories ({', '.join(p.name for p in sorted(FILES.glob('*.npz')))})": [
-        t for p in sorted(FILES.glob("*.npz")) for t in load_trajectories(p) if t.episode.task == TASK]}
+    files = sorted(FILES.glob("*.npz"))
+    play = [t for p in files for t in load_trajectories(p) if t.episode.task == TASK]
+    sets = {f"play_s19/trajectories ({', '.join(p.name for p in files)})": play}
     for d in datasets:
         sets[d] = dataset_trajectories(d, tasks=[TASK], successes_only=True)
     per = {name: [grasp(t) for t in ts] for name, ts in sets.items()}

@@ -37,6 +37,10 @@ PTB, BTS = "pineapple-table-bowl", "bowl-table-shelf"
 S5 = (0, 1, 2, 3, 4)
 WARM, FIRST = "30000 + 30000 steps", "30000 steps"
 
+# the labels of the rows the comparisons below pair up
+PLAY, SCRIPTED = "dp-play, s19 spread (dense), {}", "dp-demos{} (scripted, s19 code), {}"
+TEN = "dp-demos10 (play's 10 demos, s19 code), {}"
+
 
 def row(
     task: str,
@@ -52,29 +56,27 @@ def row(
 
 
 ROWS = [
-    row(PTB, f"dp-play, s19 spread (dense), {FIRST}", MINE, "dp-spread-30k", S19, "C2"),
+    row(PTB, PLAY.format(FIRST), MINE, "dp-spread-30k", S19, "C2"),
     row(PTB, f"dp-play, s12 spread (sift), {FIRST}", SPREAD, "dp-spread-30k", S12, "C6"),
     row(PTB, f"dp-demos156 (scripted), {FIRST} (seeds 0-2)", LONGER, "dp-demos156-30k", S19, "C3", (0, 1, 2)),
-    row(PTB, f"dp-play, s19 spread (dense), {WARM}", MINE, "dp-spread-warm60k", S19, "C2"),
-    row(PTB, f"dp-demos154 (scripted, s19 code), {FIRST}", MINE, "dp-demos154-s20-30k", S19, "C1"),
-    row(PTB, f"dp-demos154 (scripted, s19 code), {WARM}", MINE, "dp-demos154-s20-warm60k", S19, "C1"),
+    row(PTB, PLAY.format(WARM), MINE, "dp-spread-warm60k", S19, "C2"),
+    row(PTB, SCRIPTED.format(154, FIRST), MINE, "dp-demos154-s20-30k", S19, "C1"),
+    row(PTB, SCRIPTED.format(154, WARM), MINE, "dp-demos154-s20-warm60k", S19, "C1"),
     row(PTB, f"dp-demos156 (scripted), {WARM}", LONGER, "dp-demos156-warm60k", S19, "C3"),
-    row(PTB, f"dp-demos10 (play's 10 demos, s19 code), {FIRST}", MINE, "dp-demos10-s21-30k", S19, "C7"),
-    row(PTB, f"dp-demos10 (play's 10 demos, s19 code), {WARM}", MINE, "dp-demos10-s21-warm60k", S19, "C7"),
+    row(PTB, TEN.format(FIRST), MINE, "dp-demos10-s21-30k", S19, "C7"),
+    row(PTB, TEN.format(WARM), MINE, "dp-demos10-s21-warm60k", S19, "C7"),
     row(PTB, "Tether policy, play's 10 demos (dense), s19 code", MINE, "tether", S19, "C0"),
-    row(BTS, f"dp-play, s19 spread (dense), {FIRST}", MINE, "dp-spread-30k", S19, "C2"),
+    row(BTS, PLAY.format(FIRST), MINE, "dp-spread-30k", S19, "C2"),
     row(BTS, f"dp-play, s12 spread (sift), {FIRST}", SPREAD, "dp-spread-30k", S12, "C6"),
     row(BTS, f"dp-demos171 (scripted), {FIRST}", LONGER, "dp-demos171-30k", S19, "C3"),
-    row(BTS, f"dp-play, s19 spread (dense), {WARM}", MINE, "dp-spread-warm60k", S19, "C2"),
-    row(BTS, f"dp-demos166 (scripted, s19 code), {FIRST}", MINE, "dp-demos166-s20-30k", S19, "C1"),
-    row(BTS, f"dp-demos166 (scripted, s19 code), {WARM}", MINE, "dp-demos166-s20-warm60k", S19, "C1"),
-    row(BTS, f"dp-demos10 (play's 10 demos, s19 code), {FIRST}", MINE, "dp-demos10-s21-30k", S19, "C7"),
-    row(BTS, f"dp-demos10 (play's 10 demos, s19 code), {WARM}", MINE, "dp-demos10-s21-warm60k", S19, "C7"),
+    row(BTS, PLAY.format(WARM), MINE, "dp-spread-warm60k", S19, "C2"),
+    row(BTS, SCRIPTED.format(166, FIRST), MINE, "dp-demos166-s20-30k", S19, "C1"),
+    row(BTS, SCRIPTED.format(166, WARM), MINE, "dp-demos166-s20-warm60k", S19, "C1"),
+    row(BTS, TEN.format(FIRST), MINE, "dp-demos10-s21-30k", S19, "C7"),
+    row(BTS, TEN.format(WARM), MINE, "dp-demos10-s21-warm60k", S19, "C7"),
     row(BTS, "Tether policy, play's 10 demos (dense), s19 code", MINE, "tether", S19, "C0"),
 ]
 
-
-PLAY, SCRIPTED = "dp-play, s19 spread (dense), {}", "dp-demos{} (scripted, s19 code), {}"
 # play against as many scripted demos on the same code, at each budget
 PAIRS = [
     (f"play minus {n} scripted demos, {b}", task, PLAY.format(b), SCRIPTED.format(n, b))
@@ -82,11 +84,10 @@ PAIRS = [
     for b in (FIRST, WARM)
 ]
 # play and scripted demos against play's own 10 demos (issue 11: "DP on 10 demos clearly below both")
-TEN = "dp-demos10 (play's 10 demos, s19 code), {}"
 PAIRS += [
-    (f"{what} minus play's 10 demos, {b}", t, row.format(*args, b), TEN.format(b), None)
+    (f"{what} minus play's 10 demos, {b}", t, label.format(*args, b), TEN.format(b), None)
     for t, n in ((PTB, 154), (BTS, 166))
-    for what, row, args in (("play", PLAY, ()), (f"{n} scripted demos", SCRIPTED, (n,)))
+    for what, label, args in (("play", PLAY, ()), (f"{n} scripted demos", SCRIPTED, (n,)))
     for b in (FIRST, WARM)
 ]
 
