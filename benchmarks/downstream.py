@@ -121,7 +121,7 @@ def tether_row(demos: Path, task: str, trials: int, seed: int, log: Path) -> dic
         return json.loads(log.read_text())
     t0 = time.process_time()
     res = evaluate_policy(task, demos, trials=trials, seed=seed, num_demos=10)
-    d = {**res.to_dict(), "eval_cpu_s": time.process_time() - t0}
+    d = {**res.to_dict(), "seed": seed, "eval_cpu_s": time.process_time() - t0}
     log.parent.mkdir(parents=True, exist_ok=True)
     log.write_text(json.dumps(d, indent=2) + "\n")
     return d

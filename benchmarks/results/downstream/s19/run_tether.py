@@ -3,30 +3,24 @@
 matcher (dense), as play did. Run on the play rows' code:
 ``PYTHONPATH=/work/wt/s19/src MUJOCO_GL=egl python benchmarks/results/downstream/s19/run_tether.py``
 (resumable: a seed whose log exists is skipped). Logs: ``runs/downstream/s21/logs/TASK-tether-seedS.json``
-(the evaluation's full record with each trial, and its CPU seconds)."""
+(``benchmarks/downstream.py``'s tether row: the evaluation's full record with each trial, its seed and
+CPU seconds)."""
 
-import json
-import time
+import sys
 from pathlib import Path
 
-from tether.sim.evaluation import evaluate_policy
+sys.path.insert(0, str(Path(__file__).parents[3]))
+from downstream import tether_row  # benchmarks/downstream.py
 
 DEMOS = Path("runs/bench/s19/play_spread_s1/demos")
 LOGS = Path("runs/downstream/s21/logs")
 
 
 def main() -> None:
-    LOGS.mkdir(parents=True, exist_ok=True)
     for task in ("pineapple-table-bowl", "bowl-table-shelf"):
         for seed in range(5):
-            log = LOGS / f"{task}-tether-seed{seed}.json"
-            if log.is_file():
-                continue
-            t0 = time.process_time()
-            res = evaluate_policy(task, DEMOS, trials=20, seed=seed, num_demos=10)
-            out = {**res.to_dict(), "task": task, "seed": seed, "eval_cpu_s": time.process_time() - t0}
-            log.write_text(json.dumps(out, indent=1) + "\n")
-            print(f"{task} seed {seed}: {res.summary()['successes']}/20", flush=True)
+            d = tether_row(DEMOS, task, 20, seed, LOGS / f"{task}-tether-seed{seed}.json")
+            print(f"{task} seed {seed}: {d['successes']}/20", flush=True)
 
 
 if __name__ == "__main__":
