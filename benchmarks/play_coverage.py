@@ -6,7 +6,7 @@
 
 Play layouts: the object positions before every successful attempt at TASK in the given play logs
 (the simulator's record of each attempt, read here only to describe the data; nothing in play
-used it). Evaluation layouts: trials 0-19 of eval seeds 0-4, laid out as ``tether learn eval``
+used it). Evaluation layouts: trials 0-19 of eval seeds 0 to ``--eval-seeds`` - 1 (default 5), laid out as ``tether learn eval``
 lays them out. For every run set: the spread of each object's position, and each evaluation
 layout's distance to the nearest play layout (fruit and container xy together, as one 4-vector).
 A table, JSON and a figure under ``--out``.
@@ -77,18 +77,21 @@ def main() -> None:
     ap.add_argument("--task", default="pineapple-table-bowl")
     ap.add_argument("--run", action="append", required=True, help="NAME=LOG[,LOG...] (repeatable)")
     ap.add_argument("--attempts", type=int, default=None, help="only each log's first N attempts")
+    ap.add_argument("--eval-seeds", type=int, default=5, help="evaluation seeds 0..N-1, 20 trials each")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
+    if args.eval_seeds < 1:
+        ap.error("--eval-seeds must be at least 1")
     runs = {}
     for spec in args.run:
         name, _, logs = spec.partition("=")
         runs[name] = play_layouts([Path(p) for p in logs.split(",")], args.task, args.attempts)
-    ev = eval_layouts(args.task)
+    ev = eval_layouts(args.task, args.eval_seeds)
     axes = ("fruit_x", "fruit_y", "container_x", "container_y")
-    result = {"task": args.task, "attempts_per_log": args.attempts,
+    result = {"task": args.task, "attempts_per_log": args.attempts, "eval_seeds": args.eval_seeds,
               "eval": {"layouts": len(ev), "std_m": {a: float(ev[:, i].std()) for i, a in enumerate(axes)}},
               "runs": {name: summarise(play, ev) for name, play in runs.items()}}
-    print(f"{args.task}: {len(ev)} evaluation layouts (eval seeds 0-4)\n")
+    print(f"{args.task}: {len(ev)} evaluation layouts (eval seeds 0-{args.eval_seeds - 1})\n")
     print("| run | play layouts | std fruit x / y (m) | std container x / y (m) | nearest, median (m) | "
           "eval layouts within 4 cm | 4-6 cm | over 6 cm |")
     print("|---|---|---|---|---|---|---|---|")
