@@ -5,10 +5,11 @@ Rows: this folder's ``trials/`` (DP on ``../../play_s19/spread_s{1,2}``, dense m
 ``run_scripted.sh``, on as many scripted demos recorded and trained on the same code; from
 ``run_demos10.sh``, on play's 10 demos; from ``run_tether.py``, the Tether policy itself), the twelfth
 session's DP on the sift spread runs (``../spread/trials/``) and the scripted rows (``../longer/trials/``),
-every one at the same budget and procedure, eval seeds 0-4 x 20 trials unless it says otherwise. Each
+every one at the same budget and procedure, eval seeds 0-4 x 20 trials unless it says otherwise (the
+60000-step DP rows of this folder also with eval seeds 0-24, from ``more_trials.sh``). Each
 trial is joined with its distance to the nearest layout before a play success of that task (fruit and
 container xy as one 4-vector): the s19 rows and the scripted rows with the s19 runs' layouts
-(``../../play_s19/coverage/``), the s12 rows with theirs. Writes ``pooled.json`` and ``pooled.png`` and
+(``../../play_s19/coverage/``; ``coverage_seeds25/`` for eval seeds 0-24), the s12 rows with theirs. Writes ``pooled.json`` and ``pooled.png`` and
 prints the table; a row whose logs are not all there is listed as missing.
 """
 
@@ -32,10 +33,12 @@ from pooling import (  # noqa: E402  (../pooling.py, shared with the other pool.
 RESULTS = HERE.parent.parent
 MINE, SPREAD, LONGER = HERE / "trials", HERE.parent / "spread" / "trials", HERE.parent / "longer" / "trials"
 S19 = (RESULTS / "play_s19" / "coverage", "spread-s19")
+S19_25 = (RESULTS / "play_s19" / "coverage_seeds25", "spread-s19")
 S12 = (RESULTS / "play_s12" / "coverage_s1s2", "spread-s1+s2")
 PTB, BTS = "pineapple-table-bowl", "bowl-table-shelf"
-S5 = (0, 1, 2, 3, 4)
+S5, S25 = (0, 1, 2, 3, 4), tuple(range(25))
 WARM, FIRST = "30000 + 30000 steps", "30000 steps"
+WARM500 = f"{WARM}, 500 trials (eval seeds 0-24)"
 
 # the labels of the rows the comparisons below pair up
 PLAY, SCRIPTED = "dp-play, s19 spread (dense), {}", "dp-demos{} (scripted, s19 code), {}"
@@ -76,19 +79,29 @@ ROWS = [
     row(BTS, TEN.format(WARM), MINE, "dp-demos10-s21-warm60k", S19, "C7"),
     row(BTS, "Tether policy, play's 10 demos (dense), s19 code", MINE, "tether", S19, "C0"),
 ]
+# the 60000-step rows on 500 trials (more_trials.sh: the first 100 and 400 more on the same checkpoints)
+ROWS += [
+    row(task, label, MINE, f"{name}-warm60k", S19_25, colour, S25)
+    for task, n in ((PTB, 154), (BTS, 166))
+    for label, name, colour in (
+        (PLAY.format(WARM500), "dp-spread", "C2"),
+        (SCRIPTED.format(n, WARM500), f"dp-demos{n}-s20", "C1"),
+        (TEN.format(WARM500), "dp-demos10-s21", "C7"),
+    )
+]
 
 # play against as many scripted demos on the same code, at each budget
 PAIRS = [
     (f"play minus {n} scripted demos, {b}", task, PLAY.format(b), SCRIPTED.format(n, b))
     for task, n in ((PTB, 154), (BTS, 166))
-    for b in (FIRST, WARM)
+    for b in (FIRST, WARM, WARM500)
 ]
 # play and scripted demos against play's own 10 demos (issue 11: "DP on 10 demos clearly below both")
 PAIRS += [
     (f"{what} minus play's 10 demos, {b}", t, label.format(*args, b), TEN.format(b), None)
     for t, n in ((PTB, 154), (BTS, 166))
     for what, label, args in (("play", PLAY, ()), (f"{n} scripted demos", SCRIPTED, (n,)))
-    for b in (FIRST, WARM)
+    for b in (FIRST, WARM, WARM500)
 ]
 
 
