@@ -5,10 +5,11 @@
         [--attempts 500] --out benchmarks/results/play_s12/coverage
 
 Play layouts: the object positions before every successful attempt at TASK in the given play logs
-(the simulator's record of each attempt, read here only to describe the data; nothing in play
-used it). Evaluation layouts: trials 0-19 of eval seeds 0 to ``--eval-seeds`` - 1 (default 5), laid out as ``tether learn eval``
-lays them out. For every run set: the spread of each object's position, and each evaluation
-layout's distance to the nearest play layout (fruit and container xy together, as one 4-vector).
+(the simulator's record of each attempt, read here only to describe the data; nothing in play used
+it). Evaluation layouts: trials 0-19 of eval seeds 0 to ``--eval-seeds`` - 1 (default 5), laid out
+as ``tether learn eval`` lays them out. For every run set: the spread of each object's position, and
+each evaluation layout's distance to the nearest play layout (fruit and container xy together, as
+one 4-vector).
 A table, JSON and a figure under ``--out``.
 """
 

@@ -1,16 +1,16 @@
-"""Pool the per-trial logs of the DP rows on the nineteenth session's spread play runs and compare them
-with the earlier rows: ``python benchmarks/results/downstream/s19/pool.py`` (reads committed files only).
+"""Pool the per-trial logs of the DP rows on the nineteenth session's spread play runs and compare them with
+the earlier rows: ``python benchmarks/results/downstream/s19/pool.py`` (reads committed files only).
 
 Rows: this folder's ``trials/`` (DP on ``../../play_s19/spread_s{1,2}``, dense matcher, and, from
-``run_scripted.sh``, on as many scripted demos recorded and trained on the same code; from
-``run_demos10.sh``, on play's 10 demos; from ``run_tether.py``, the Tether policy itself), the twelfth
-session's DP on the sift spread runs (``../spread/trials/``) and the scripted rows (``../longer/trials/``),
-every one at the same budget and procedure, eval seeds 0-4 x 20 trials unless it says otherwise (the
-60000-step DP rows of this folder also with eval seeds 0-24, from ``more_trials.sh``). Each
-trial is joined with its distance to the nearest layout before a play success of that task (fruit and
-container xy as one 4-vector): the s19 rows and the scripted rows with the s19 runs' layouts
-(``../../play_s19/coverage/``; ``coverage_seeds25/`` for eval seeds 0-24), the s12 rows with theirs. Writes ``pooled.json`` and ``pooled.png`` and
-prints the table; a row whose logs are not all there is listed as missing.
+``run_scripted.sh``, on as many scripted demos recorded and trained on the same code; from ``run_demos10.sh``,
+on play's 10 demos; from ``run_tether.py``, the Tether policy itself), the twelfth session's DP on the sift
+spread runs (``../spread/trials/``) and the scripted rows (``../longer/trials/``), every one at the same
+budget and procedure, eval seeds 0-4 x 20 trials unless it says otherwise (the 60000-step DP rows of this
+folder also with eval seeds 0-24, from ``more_trials.sh``). Each trial is joined with its distance to the
+nearest layout before a play success of that task (fruit and container xy as one 4-vector): the s19 rows and
+the scripted rows with the s19 runs' layouts (``../../play_s19/coverage/``; ``coverage_seeds25/`` for eval
+seeds 0-24), the s12 rows with theirs. Writes ``pooled.json`` and ``pooled.png`` and prints the table; a row
+whose logs are not all there is listed as missing.
 """
 
 import json
