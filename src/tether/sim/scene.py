@@ -75,11 +75,27 @@ def noise_texture(color, seed: int, size: int = 256, contrast: float = 0.55,
             r = int(rng.integers(2, 5))
             tone = rng.uniform(0.2, 0.5)
             cv2.circle(img, (int(c[0]), int(c[1])), r, (base[0, 0] * tone).tolist(), -1)
-    _TEXTURE_DIR.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".{rng.integers(1 << 30)}.tmp.png")
-    cv2.imwrite(str(tmp), (img[..., ::-1] * 255).astype(np.uint8))
-    tmp.replace(path)
+    _write_png_once(path, (img[..., ::-1] * 255).astype(np.uint8))
     return path
+
+
+def _write_png_once(path: Path, image: np.ndarray) -> None:
+    """Write ``image`` to ``path`` through a temporary file of this writer's own, then rename.
+
+    Several processes (play's Ray workers, two jobs started together) build the same texture at
+    once; each renames a complete file of its own into place, so none reads a half-written PNG and
+    none loses its temporary file to another's rename.
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem + ".", suffix=".tmp.png")
+    os.close(fd)
+    try:
+        if not cv2.imwrite(tmp, image):
+            raise OSError(f"could not write texture {path}")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def lathe_mesh(profile: list[tuple[float, float]], segments: int = 32) -> tuple[str, str, str]:
@@ -280,10 +296,7 @@ def charuco_xml(cfg: SceneConfig) -> tuple[str, str, str]:
     key = hashlib.sha1(repr(spec.to_dict()).encode()).hexdigest()[:16]
     path = _TEXTURE_DIR / f"charuco-{key}.png"
     if not path.exists():
-        _TEXTURE_DIR.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp.png")
-        cv2.imwrite(str(tmp), spec.image(pixels_per_metre=4000.0))
-        tmp.replace(path)
+        _write_png_once(path, spec.image(pixels_per_metre=4000.0))
     w, h = spec.size
     asset = (f'<texture name="tex_charuco" type="2d" file="{path}"/>'
              f'<material name="mat_charuco" texture="tex_charuco" texrepeat="1 1" specular="0" shininess="0"/>')

@@ -31,6 +31,7 @@ from pooling import (  # noqa: E402  (../pooling.py, shared with the other pool.
 )
 
 RESULTS = HERE.parent.parent
+S23 = HERE.parent / "s23" / "trials"
 MINE, SPREAD, LONGER = HERE / "trials", HERE.parent / "spread" / "trials", HERE.parent / "longer" / "trials"
 S19 = (RESULTS / "play_s19" / "coverage", "spread-s19")
 S19_25 = (RESULTS / "play_s19" / "coverage_seeds25", "spread-s19")
@@ -39,6 +40,7 @@ PTB, BTS = "pineapple-table-bowl", "bowl-table-shelf"
 S5, S25 = (0, 1, 2, 3, 4), tuple(range(25))
 WARM, FIRST = "30000 + 30000 steps", "30000 steps"
 WARM500 = f"{WARM}, 500 trials (eval seeds 0-24)"
+FIRST500 = f"{FIRST}, 500 trials (eval seeds 0-24)"
 
 # the labels of the rows the comparisons below pair up
 PLAY, SCRIPTED = "dp-play, s19 spread (dense), {}", "dp-demos{} (scripted, s19 code), {}"
@@ -79,29 +81,55 @@ ROWS = [
     row(BTS, TEN.format(WARM), MINE, "dp-demos10-s21-warm60k", S19, "C7"),
     row(BTS, "Tether policy, play's 10 demos (dense), s19 code", MINE, "tether", S19, "C0"),
 ]
-# the 60000-step rows on 500 trials (more_trials.sh: the first 100 and 400 more on the same checkpoints)
+# the pineapple 60000-step rows on 500 trials (more_trials.sh: the first 100 and 400 more on the same
+# checkpoints); the other rows' checkpoints were lost with runs/ before their 400 more trials ran
 ROWS += [
-    row(task, label, MINE, f"{name}-warm60k", S19_25, colour, S25)
-    for task, n in ((PTB, 154), (BTS, 166))
-    for label, name, colour in (
-        (PLAY.format(WARM500), "dp-spread", "C2"),
-        (SCRIPTED.format(n, WARM500), f"dp-demos{n}-s20", "C1"),
-        (TEN.format(WARM500), "dp-demos10-s21", "C7"),
-    )
+    row(PTB, PLAY.format(WARM500), MINE, "dp-spread-warm60k", S19_25, "C2", S25),
+    row(PTB, SCRIPTED.format(154, WARM500), MINE, "dp-demos154-s20-warm60k", S19_25, "C1", S25),
+]
+# a second training run of both pineapple rows (../s23/replicate.sh: data made again, training seeds
+# 10 and 11), on the same 500 scenes, and both runs pooled (1000 trials a row)
+RUN2 = ", second training run"
+ROWS += [
+    row(PTB, PLAY.format(b) + RUN2, S23, f"dp-play-r2-{half}", S19_25, "C9", S25)
+    for b, half in ((WARM500, "60k"), (FIRST500, "30k"))
+] + [
+    row(PTB, SCRIPTED.format(154, b) + RUN2, S23, f"dp-scripted-r2-{half}", S19_25, "C5", S25)
+    for b, half in ((WARM500, "60k"), (FIRST500, "30k"))
+]
+BOTH = ", both training runs (1000 trials)"
+LOGS = {r[1]: r[2] for r in ROWS}
+ROWS += [
+    (PTB, label + BOTH, LOGS[label] + LOGS[label + RUN2], S19_25, colour)
+    for label, colour in ((PLAY.format(WARM500), "C2"), (SCRIPTED.format(154, WARM500), "C1"))
 ]
 
 # play against as many scripted demos on the same code, at each budget
 PAIRS = [
     (f"play minus {n} scripted demos, {b}", task, PLAY.format(b), SCRIPTED.format(n, b))
     for task, n in ((PTB, 154), (BTS, 166))
-    for b in (FIRST, WARM, WARM500)
+    for b in (FIRST, WARM)
+]
+PAIRS += [
+    (f"play minus 154 scripted demos, {WARM500}", PTB, PLAY.format(WARM500), SCRIPTED.format(154, WARM500)),
+    (f"play minus 154 scripted demos, {WARM500}{RUN2}", PTB, PLAY.format(WARM500) + RUN2,
+     SCRIPTED.format(154, WARM500) + RUN2),
+    (f"play minus 154 scripted demos, {WARM500}{BOTH}", PTB, PLAY.format(WARM500) + BOTH,
+     SCRIPTED.format(154, WARM500) + BOTH),
+    (f"play minus 154 scripted demos, {FIRST500}{RUN2}", PTB, PLAY.format(FIRST500) + RUN2,
+     SCRIPTED.format(154, FIRST500) + RUN2),
 ]
 # play and scripted demos against play's own 10 demos (issue 11: "DP on 10 demos clearly below both")
 PAIRS += [
     (f"{what} minus play's 10 demos, {b}", t, label.format(*args, b), TEN.format(b), None)
     for t, n in ((PTB, 154), (BTS, 166))
     for what, label, args in (("play", PLAY, ()), (f"{n} scripted demos", SCRIPTED, (n,)))
-    for b in (FIRST, WARM, WARM500)
+    for b in (FIRST, WARM)
+]
+# how far a second training run moves a row (no target: the spread one training run carries)
+RUN_PAIRS = [
+    (f"{what}, {WARM500}: second training run minus first", PTB, label + RUN2, label)
+    for what, label in (("play", PLAY.format(WARM500)), ("154 scripted demos", SCRIPTED.format(154, WARM500)))
 ]
 
 
@@ -129,7 +157,15 @@ def main() -> None:
     print_failure_table(rows)
     comparisons = [compare(rows, *p) for p in PAIRS]
     print_comparisons(comparisons)
-    (HERE / "pooled.json").write_text(json.dumps({"rows": rows, "comparisons": comparisons}, indent=1) + "\n")
+    runs = [compare(rows, *p, margin=None) for p in RUN_PAIRS]
+    print("\n| task | second training run against the first | difference | 95 % CI (Newcombe) |")
+    print("|---|---|---|---|")
+    for c in runs:
+        lo, hi = c.get("ci95", (0.0, 0.0))
+        cell = "not run yet | " if c.get("missing") else f"{c['difference']:+.2f} | {lo:+.2f} to {hi:+.2f}"
+        print(f"| {c['task']} | {c['label']} | {cell} |")
+    out = {"rows": rows, "comparisons": comparisons, "training_runs": runs}
+    (HERE / "pooled.json").write_text(json.dumps(out, indent=1) + "\n")
     done = [r for r in rows if "missing" not in r]
     if done:
         success_bars(done, HERE / "pooled.png")
