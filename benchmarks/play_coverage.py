@@ -60,8 +60,13 @@ def eval_layouts(task: str, seeds: int = 5, trials: int = 20) -> np.ndarray:
         world.close()
 
 
+def nearest_distances(layouts: np.ndarray, ev: np.ndarray) -> np.ndarray:
+    """Each evaluation layout's distance (m) to the nearest of ``layouts`` (both (n, 4))."""
+    return np.linalg.norm(ev[:, None] - layouts[None], axis=2).min(axis=1)
+
+
 def summarise(play: np.ndarray, ev: np.ndarray) -> dict:
-    nearest = np.linalg.norm(ev[:, None] - play[None], axis=2).min(axis=1)
+    nearest = nearest_distances(play, ev)
     axes = ("fruit_x", "fruit_y", "container_x", "container_y")
     return {
         "play_layouts": len(play),

@@ -28,7 +28,7 @@ from tether.data.trajectories import Trajectory, dataset_trajectories, load_traj
 HERE = Path(__file__).parent
 RESULTS = HERE.parents[1]
 sys.path.insert(0, str(RESULTS.parent))
-from play_coverage import BINS, eval_layouts  # noqa: E402
+from play_coverage import BINS, eval_layouts, nearest_distances  # noqa: E402
 
 TASK = "pineapple-table-bowl"
 SEEDS = 25
@@ -48,11 +48,6 @@ def layouts(trajectories: list[Trajectory]) -> np.ndarray:
         objs, roles = m["initial_objects"], m["roles"]
         out.append((*objs[roles["fruit"]]["position"][:2], *objs[roles["container"]]["position"][:2]))
     return np.array(out)
-
-
-def nearest(data: np.ndarray, ev: np.ndarray) -> np.ndarray:
-    """Each evaluation layout's distance (m) to the nearest layout of ``data``."""
-    return np.linalg.norm(ev[:, None, :] - data[None, :, :], axis=2).min(axis=1)
 
 
 def successes(folder: Path, name: str) -> np.ndarray | None:
@@ -107,7 +102,7 @@ def main(datasets: list[str]) -> None:
     scripted = [t for d in datasets for t in dataset_trajectories(d, tasks=[TASK], successes_only=True)]
     own = {"play": layouts(play), "scripted": layouts(scripted)}
     ev = eval_layouts(TASK, SEEDS)
-    dist = {k: nearest(v, ev) for k, v in own.items()}
+    dist = {k: nearest_distances(v, ev) for k, v in own.items()}
     out: dict = {"task": TASK, "eval_seeds": SEEDS, "layouts": {k: len(v) for k, v in own.items()},
                  "scripted_datasets": datasets, "bins_m": BINS,
                  "within_4_6cm": {k: [round(float((d < x).mean()), 3) for x in (0.04, 0.06)]
