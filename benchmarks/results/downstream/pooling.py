@@ -5,6 +5,7 @@ table of such rows, and their bar chart per task."""
 import json
 import re
 from collections import Counter
+from collections.abc import Sequence
 from pathlib import Path
 
 from tether.play.stats import newcombe, wilson
@@ -38,12 +39,17 @@ def load_logs(task: str, logs: list[Path]) -> list[dict]:
 def distance_row(data: list[dict], nearest: list[float]) -> dict:
     """:func:`pool` of the logs ``data`` (from :func:`load_logs`) and its successes per distance bin;
     ``nearest[seed * 20 + trial]`` is that trial's distance to the nearest play layout."""
-    hits = [(d["seed"] * 20 + r["trial"], bool(r["success"])) for d in data for r in d["results"]]
+    hits = [(nearest[d["seed"] * 20 + r["trial"]], bool(r["success"])) for d in data for r in d["results"]]
+    return {**pool(data), "by_distance": by_distance([m for m, _ in hits], [ok for _, ok in hits])}
+
+
+def by_distance(dist: Sequence[float], ok: Sequence[bool]) -> list[dict]:
+    """Trials and successes in each distance bin (:data:`BINS`), trial ``i`` at ``dist[i]`` metres."""
     bins = []
     for lo, hi in BINS:
-        inside = [ok for i, ok in hits if lo <= nearest[i] < hi]
+        inside = [bool(k) for m, k in zip(dist, ok, strict=True) if lo <= m < hi]
         bins.append({"from_m": lo, "to_m": hi, "trials": len(inside), "successes": sum(inside)})
-    return {**pool(data), "by_distance": bins}
+    return bins
 
 
 def failure_kinds(data: list[dict]) -> dict[str, int]:

@@ -28,6 +28,9 @@ from tether.data.trajectories import Trajectory, dataset_trajectories, load_traj
 HERE = Path(__file__).parent
 RESULTS = HERE.parents[1]
 sys.path.insert(0, str(RESULTS.parent))
+sys.path.insert(0, str(HERE.parent))
+from pooling import by_distance  # noqa: E402  (../pooling.py)
+
 from play_coverage import BINS, eval_layouts, nearest_distances  # noqa: E402
 
 TASK = "pineapple-table-bowl"
@@ -60,11 +63,6 @@ def successes(folder: Path, name: str) -> np.ndarray | None:
         for r in json.loads(p.read_text())["results"]:
             out[s * 20 + r["trial"]] = bool(r["success"])
     return out
-
-
-def binned(ok: np.ndarray, dist: np.ndarray) -> list[dict]:
-    return [{"from_m": lo, "to_m": hi, "trials": int(((dist >= lo) & (dist < hi)).sum()),
-             "successes": int(ok[(dist >= lo) & (dist < hi)].sum())} for lo, hi in BINS]
 
 
 def figure(ev: np.ndarray, own: dict[str, np.ndarray], results: dict[str, tuple[np.ndarray, str]],
@@ -122,8 +120,9 @@ def main(datasets: list[str]) -> None:
         if ok is None:
             print(f"| {row} | not run yet | | |")
             continue
-        r = {"successes": int(ok.sum()), "by_play": binned(ok, dist["play"]),
-             "by_own": binned(ok, dist[mine]), "within_4cm_of_both": [int(ok[both].sum()), int(both.sum())]}
+        r = {"successes": int(ok.sum()), "by_play": by_distance(dist["play"], ok),
+             "by_own": by_distance(dist[mine], ok),
+             "within_4cm_of_both": [int(ok[both].sum()), int(both.sum())]}
         out["rows"][row] = r
         results[row] = (ok, mine)
         cell = lambda bins: ", ".join(f"{b['successes']}/{b['trials']}" for b in bins)  # noqa: E731
